@@ -1,0 +1,369 @@
+"""TOML configuration -> frozen dataclasses.
+
+Every parameter has one home here, with its unit. The loader is strict: an unknown key, a
+missing key, a wrong type or an out-of-range value raises ConfigError naming the dotted key.
+Angles are stored in degrees in files (``*_deg``) and exposed in radians by properties.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import tomllib
+import types
+import typing
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+CONFIG_DIR = Path(__file__).resolve().parent.parent / "config"
+
+
+class ConfigError(ValueError):
+    """A configuration value is missing, unknown, mistyped or out of range; names the key."""
+
+
+def _p(unit: str, lo: float | None = None, hi: float | None = None, *, lo_open: bool = False, default=dataclasses.MISSING):
+    """A parameter with its unit and range (checked on load)."""
+    meta = {"unit": unit, "lo": lo, "hi": hi, "lo_open": lo_open}
+    if default is dataclasses.MISSING:
+        return field(metadata=meta)
+    return field(default=default, metadata=meta)
+
+
+# --------------------------------------------------------------------------- method config
+
+
+@dataclass(frozen=True, kw_only=True)
+class RiskConfig:
+    """Eqs 1-8."""
+
+    d1_extra_m: float = _p("m", 0.0)  # d1 = r_R + r_o + d1_extra_m (Table 1: d1 = r_R + r_o)
+    d2_factor: float = _p("-", 1.0)  # d2 = max(d2_factor * d1, d2_min_m) (Table 1: d2 = 4 d1)
+    d2_min_m: float = _p("m", 0.0)
+    w_dcpa: float = _p("-", 0.0)  # Eq 8 weight of mu_DCPA (not in Table 1: our choice)
+    w_tcpa: float = _p("-", 0.0)  # Eq 8 weight of mu_TCPA (not in Table 1: our choice)
+    v_rel_floor_mps: float = _p("m/s", 0.0, lo_open=True)  # floor on |v_A|B| (remark after Eq 3)
+
+
+@dataclass(frozen=True, kw_only=True)
+class TVOConfig:
+    """Eqs 9-15 and the reachable set."""
+
+    kappa_s: float = _p("s", 0.0, lo_open=True)  # truncation time
+    lambda1: float = _p("-", 0.0)  # Eq 12 max magnitude expansion
+    k1: float = _p("-", 0.0, 1.0)  # Eq 13 measurement-uncertainty gain
+    rho1: float = _p("-", 0.0)  # Eq 12 expansion rate
+    b_deg: float = _p("deg", 0.0, 180.0)  # Eq 14 max bearing angle
+    c_mps: float = _p("m/s", 0.0)  # Eq 14 minimum relative speed
+    lambda2_deg: float = _p("deg", 0.0, 180.0)  # Eq 14 direction expansion
+    k2: float = _p("-", 0.0)  # Eq 14 scaling gain
+    include_reported_speed: bool = field(default=False)  # widen [k1|v_o|, ...] to contain |v_o|
+    margin_m: float = _p("m", 0.0)  # added to r_R + r_o in selection only
+    sector_deg: float = _p("deg", 0.0, 180.0)  # reachable course half-width about heading
+    min_heading_speed_mps: float = _p("m/s", 0.0)  # below: psi_c holds current heading
+    arc_step_deg: float = _p("deg", 1.0, 15.0)  # V_B outer arc polygon step (<= 15 deg)
+    chord_tolerance_mps: float = _p("m/s", 0.0, default=0.0)  # documented chord sagitta allowance
+
+    @property
+    def b(self) -> float:
+        return math.radians(self.b_deg)
+
+    @property
+    def lambda2(self) -> float:
+        return math.radians(self.lambda2_deg)
+
+    @property
+    def sector(self) -> float:
+        return math.radians(self.sector_deg)
+
+    @property
+    def arc_step(self) -> float:
+        return math.radians(self.arc_step_deg)
+
+
+@dataclass(frozen=True, kw_only=True)
+class ColregsConfig:
+    """DESIGN §5."""
+
+    head_on_deg: float = _p("deg", 0.0, 90.0)  # theta_h
+    abaft_beam_deg: float = _p("deg", 90.0, 180.0)  # 112.5 deg
+    mu_on: float = _p("-", 0.0, 1.0)  # encounter opens at mu_comp >= mu_on with TCPA > 0
+    t_act_s: float = _p("s", 0.0)  # stand-on may act once TCPA <= t_act (Rule 17(b))
+    standon_course_tol_deg: float = _p("deg", 0.0, 180.0)
+    standon_speed_tol_mps: float = _p("m/s", 0.0)
+
+    @property
+    def head_on(self) -> float:
+        return math.radians(self.head_on_deg)
+
+    @property
+    def abaft_beam(self) -> float:
+        return math.radians(self.abaft_beam_deg)
+
+    @property
+    def standon_course_tol(self) -> float:
+        return math.radians(self.standon_course_tol_deg)
+
+
+@dataclass(frozen=True, kw_only=True)
+class GuidanceConfig:
+    """Eqs 20-22."""
+
+    lookahead_m: float = _p("m", 0.0, lo_open=True)  # LOS look-ahead Lambda
+    u_d_mps: float = _p("m/s", 0.0)  # desired surge speed
+    acceptance_radius_m: float = _p("m", 0.0, lo_open=True)  # waypoint reached
+
+
+@dataclass(frozen=True, kw_only=True)
+class DifferentiatorConfig:
+    """Eqs 23-25 (Table 1)."""
+
+    alpha: float = _p("-", 0.0, 1.0, lo_open=True)
+    sigma1: float = _p("-", 0.0, lo_open=True)
+    sigma2: float = _p("-", 0.0, lo_open=True)
+    sigma3: float = _p("-", 0.0, lo_open=True)
+    eps_psi_c: float = _p("s", 0.0, lo_open=True)  # epsilon per channel
+    eps_u_c: float = _p("s", 0.0, lo_open=True)
+    eps_psi: float = _p("s", 0.0, lo_open=True)
+    eps_x: float = _p("s", 0.0, lo_open=True)
+    eps_y: float = _p("s", 0.0, lo_open=True)
+    max_substep_s: float = _p("s", 0.0, lo_open=True)  # sub-step when the loop is slower
+
+
+@dataclass(frozen=True, kw_only=True)
+class SPAEConfig:
+    """Eqs 26-31 (Table 1)."""
+
+    t_u_s: float = _p("s", 0.0, lo_open=True)
+    k_u: float = _p("-", 0.0, 1.0)
+    t_psi_s: float = _p("s", 0.0, lo_open=True)
+    k_psi: float = _p("-", 0.0, 1.0)
+    k_dt_s: float = _p("s", 0.0, lo_open=True)  # the period k_u, k_psi were tuned for
+    mass_scale: float = _p("-", 0.0, lo_open=True, default=1.0)  # m_hat = scale * profile m_u
+    inertia_scale: float = _p("-", 0.0, lo_open=True, default=1.0)  # I_hat = scale * profile I_z
+
+
+@dataclass(frozen=True, kw_only=True)
+class ControlConfig:
+    """Loop rates."""
+
+    dt_s: float = _p("s", 0.0, 1.0, lo_open=True)  # control period (default 0.01 s)
+    avoidance_rate_hz: float = _p("Hz", 0.0, lo_open=True)
+
+
+@dataclass(frozen=True, kw_only=True)
+class TrackerConfig:
+    """Target tracks (core/tracker.py)."""
+
+    default_radius_m: float = _p("m", 0.0, lo_open=True)
+    max_age_s: float = _p("s", 0.0, lo_open=True)  # dropped after this long without a report
+    max_speed_mps: float = _p("m/s", 0.0, lo_open=True)  # reports above are rejected
+    max_range_m: float = _p("m", 0.0, lo_open=True)  # reports farther are rejected
+    pos_sigma_m: float = _p("m", 0.0, lo_open=True)  # measurement noise, position
+    vel_sigma_mps: float = _p("m/s", 0.0, lo_open=True)  # measurement noise, velocity
+    accel_sigma_mps2: float = _p("m/s^2", 0.0, lo_open=True)  # process noise (white accel)
+    inflate_sigmas: float = _p("-", 0.0)  # r_o += inflate_sigmas * position std
+
+
+@dataclass(frozen=True, kw_only=True)
+class MethodConfig:
+    """The whole method: one of config/paper.toml or config/default.toml."""
+
+    name: str
+    risk: RiskConfig
+    tvo: TVOConfig
+    colregs: ColregsConfig
+    guidance: GuidanceConfig
+    differentiator: DifferentiatorConfig
+    spae: SPAEConfig
+    control: ControlConfig
+    tracker: TrackerConfig
+
+
+# --------------------------------------------------------------------------- boat profile
+
+
+@dataclass(frozen=True, kw_only=True)
+class HullConfig:
+    """3-DOF manoeuvring model (Eqs 16-17)."""
+
+    mass_kg: float = _p("kg", 0.0, lo_open=True)
+    iz_kgm2: float = _p("kg m^2", 0.0, lo_open=True)  # rigid-body yaw inertia
+    xg_m: float = _p("m", default=0.0)  # CG ahead of body origin
+    x_udot: float = _p("kg")  # added mass (Fossen sign: negative)
+    y_vdot: float = _p("kg")
+    n_rdot: float = _p("kg m^2")
+    x_u: float = _p("kg/s")  # linear damping (negative)
+    y_v: float = _p("kg/s")
+    n_r: float = _p("kg m^2/s")
+    x_uu: float = _p("kg/m")  # quadratic damping (negative)
+    y_vv: float = _p("kg/m")
+    n_rr: float = _p("kg m^2")
+    radius_m: float = _p("m", 0.0, lo_open=True)  # configuration radius r_R
+    length_m: float = _p("m", 0.0, lo_open=True)
+    beam_m: float = _p("m", 0.0, lo_open=True)
+
+    @property
+    def m_u(self) -> float:
+        """Surge mass of Eq 18 (rigid body + added)."""
+        return self.mass_kg - self.x_udot
+
+    @property
+    def i_z(self) -> float:
+        """Yaw inertia of Eq 19 (rigid body + added)."""
+        return self.iz_kgm2 - self.n_rdot
+
+
+@dataclass(frozen=True, kw_only=True)
+class ThrusterConfig:
+    """Two fixed stern thrusters: thrust = k * n|n|, n in [-n_max, n_max]."""
+
+    y_offset_m: float = _p("m", 0.0, lo_open=True)  # +/- l lateral offset
+    k_pos: float = _p("N s^2", 0.0, lo_open=True)
+    k_neg: float = _p("N s^2", 0.0, lo_open=True)
+    n_max_rps: float = _p("rad/s", 0.0, lo_open=True)
+    time_constant_s: float = _p("s", 0.0)
+    dead_band: float = _p("-", 0.0, 0.5)  # |command| below -> zero thrust
+
+    @property
+    def max_forward_n(self) -> float:
+        return self.k_pos * self.n_max_rps**2
+
+    @property
+    def max_reverse_n(self) -> float:
+        return self.k_neg * self.n_max_rps**2
+
+
+@dataclass(frozen=True, kw_only=True)
+class LimitsConfig:
+    """What the boat can do: bounds used by avoidance and the reference shaping of SPAE."""
+
+    top_speed_mps: float = _p("m/s", 0.0, lo_open=True)
+    max_yaw_rate_rps: float = _p("rad/s", 0.0, lo_open=True)
+    max_yaw_acc_rps2: float = _p("rad/s^2", 0.0, lo_open=True)
+    max_surge_acc_mps2: float = _p("m/s^2", 0.0, lo_open=True)
+
+
+@dataclass(frozen=True, kw_only=True)
+class BoatProfile:
+    name: str
+    description: str
+    hull: HullConfig
+    thrusters: ThrusterConfig
+    limits: LimitsConfig
+
+
+# --------------------------------------------------------------------------- loader
+
+_T = typing.TypeVar("_T")
+
+
+def _type_name(tp: Any) -> str:
+    return getattr(tp, "__name__", str(tp))
+
+
+def _check_number(key: str, value: Any, meta: dict) -> float:
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise ConfigError(f"{key}: expected a number ({meta.get('unit', '')}), got {value!r}")
+    value = float(value)
+    if not math.isfinite(value):
+        raise ConfigError(f"{key}: must be finite, got {value!r}")
+    lo, hi = meta.get("lo"), meta.get("hi")
+    if lo is not None and (value < lo or (meta.get("lo_open") and value == lo)):
+        op = ">" if meta.get("lo_open") else ">="
+        raise ConfigError(f"{key}: {value} out of range, must be {op} {lo} {meta.get('unit', '')}".rstrip())
+    if hi is not None and value > hi:
+        raise ConfigError(f"{key}: {value} out of range, must be <= {hi} {meta.get('unit', '')}".rstrip())
+    return value
+
+
+def build(cls: type[_T], data: Any, prefix: str = "") -> _T:
+    """Build dataclass ``cls`` from a TOML table, strictly; errors name the dotted key."""
+    where = prefix.rstrip(".") or "<top level>"
+    if not isinstance(data, dict):
+        raise ConfigError(f"{where}: expected a table, got {type(data).__name__}")
+    hints = typing.get_type_hints(cls)
+    fields = {f.name: f for f in dataclasses.fields(cls)}
+    unknown = sorted(set(data) - set(fields))
+    if unknown:
+        raise ConfigError(f"{prefix}{unknown[0]}: unknown key (known: {', '.join(sorted(fields))})")
+    kwargs: dict[str, Any] = {}
+    for name, f in fields.items():
+        key = f"{prefix}{name}"
+        if name not in data:
+            if f.default is not dataclasses.MISSING or f.default_factory is not dataclasses.MISSING:
+                continue
+            raise ConfigError(f"{key}: missing")
+        kwargs[name] = _convert(key, hints[name], data[name], dict(f.metadata))
+    return cls(**kwargs)
+
+
+def _convert(key: str, tp: Any, value: Any, meta: dict) -> Any:
+    origin = typing.get_origin(tp)
+    if dataclasses.is_dataclass(tp):
+        return build(tp, value, key + ".")
+    if origin in (typing.Union, types.UnionType):
+        args = [a for a in typing.get_args(tp) if a is not type(None)]
+        if value is None:
+            return None
+        return _convert(key, args[0], value, meta)
+    if tp is float:
+        return _check_number(key, value, meta)
+    if tp is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ConfigError(f"{key}: expected an integer, got {value!r}")
+        _check_number(key, value, meta)
+        return value
+    if tp is bool:
+        if not isinstance(value, bool):
+            raise ConfigError(f"{key}: expected true or false, got {value!r}")
+        return value
+    if tp is str:
+        if not isinstance(value, str):
+            raise ConfigError(f"{key}: expected a string, got {value!r}")
+        choices = meta.get("choices")
+        if choices and value not in choices:
+            raise ConfigError(f"{key}: {value!r} is not one of {', '.join(choices)}")
+        return value
+    if origin is tuple:
+        (inner, *_rest) = typing.get_args(tp)
+        if not isinstance(value, list):
+            raise ConfigError(f"{key}: expected a list, got {value!r}")
+        return tuple(_convert(f"{key}[{i}]", inner, v, meta) for i, v in enumerate(value))
+    raise ConfigError(f"{key}: unsupported type {_type_name(tp)}")  # pragma: no cover
+
+
+def read_toml(path: str | Path) -> dict:
+    path = Path(path)
+    try:
+        with path.open("rb") as fh:
+            return tomllib.load(fh)
+    except FileNotFoundError:
+        raise ConfigError(f"{path}: no such file") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{path}: not valid TOML: {exc}") from None
+
+
+def resolve(name_or_path: str | Path, subdir: str = "") -> Path:
+    """A bare name ('paper', 'otter') resolves into config/<subdir>/<name>.toml."""
+    p = Path(name_or_path)
+    if p.suffix == ".toml" or p.exists():
+        return p
+    return CONFIG_DIR / subdir / f"{name_or_path}.toml"
+
+
+def load_method(name_or_path: str | Path = "default") -> MethodConfig:
+    path = resolve(name_or_path)
+    try:
+        return build(MethodConfig, read_toml(path))
+    except ConfigError as exc:
+        raise ConfigError(f"{path}: {exc}") from None
+
+
+def load_boat(name_or_path: str | Path) -> BoatProfile:
+    path = resolve(name_or_path, "boats")
+    try:
+        return build(BoatProfile, read_toml(path))
+    except ConfigError as exc:
+        raise ConfigError(f"{path}: {exc}") from None
