@@ -92,6 +92,12 @@ class ColregsConfig:
     t_act_s: float = _p("s", 0.0)  # stand-on may act once TCPA <= t_act (Rule 17(b))
     standon_course_tol_deg: float = _p("deg", 0.0, 180.0)
     standon_speed_tol_mps: float = _p("m/s", 0.0)
+    # head-on: a course/heading up to this far to port of psi_d is not a turn to port (hard filter and analysis)
+    port_turn_tol_deg: float = _p("deg", 0.0, 90.0, default=5.0)
+
+    @property
+    def port_turn_tol(self) -> float:
+        return math.radians(self.port_turn_tol_deg)
 
     @property
     def head_on(self) -> float:
@@ -164,6 +170,7 @@ class TrackerConfig:
     vel_sigma_mps: float = _p("m/s", 0.0, lo_open=True)  # measurement noise, velocity
     accel_sigma_mps2: float = _p("m/s^2", 0.0, lo_open=True)  # process noise (white accel)
     inflate_sigmas: float = _p("-", 0.0)  # r_o += inflate_sigmas * position std
+    coast_s: float = _p("s", 0.0, lo_open=True, default=30.0)  # no report for longer: track is coasting
 
 
 @dataclass(frozen=True, kw_only=True)

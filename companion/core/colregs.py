@@ -1,0 +1,426 @@
+"""COLREGS: one definition of encounters and rule checks, for avoidance and for analysis (DESIGN §5).
+
+Conventions (DESIGN §3): NED, headings from north clockwise, radians in (-π, π]; a bearing is
+positive to starboard. β is the target's bearing from own bow, β′ own ship's bearing from the target's
+bow. Arrays run over N targets (or over T samples of a recorded run for the analysis helpers).
+
+Classification order (first match wins):
+
+1. Rule 18: AIS navigational status in ``types.RULE18_STATUSES`` -> RULE18_GIVE_WAY, whatever the geometry;
+2. head-on (Rule 14): |β| ≤ θ_h and |β′| ≤ θ_h;
+3. overtaking (Rule 13, own gives way): |β′| > 112.5°;
+4. overtaken (Rule 13, own stands on): |β| > 112.5°;
+5. crossing give-way (Rule 15): 0° ≤ β ≤ 112.5°.  β = 0 exactly (dead ahead but not head-on, e.g. a
+   target crossing dead ahead) is given way to: the cautious choice, Rule 2/8 rather than Rule 17;
+6. crossing stand-on (Rule 17): −112.5° ≤ β < 0°.
+
+A NaN β gives NONE; a NaN β′ (target heading and course both unknown) skips the tests that need it.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from enum import IntEnum
+from typing import NamedTuple
+
+import numpy as np
+
+from companion.config import ColregsConfig
+from companion.core.types import RULE18_STATUSES
+
+_TWO_PI = 2.0 * np.pi
+
+
+def _wrap(a):
+    """Wrap angles to (-π, π] (private copy; core/geometry.wrap_angle is the shared one)."""
+    return np.pi - np.mod(np.pi - np.asarray(a, dtype=float), _TWO_PI)
+
+
+class Encounter(IntEnum):
+    """Encounter class of a target as seen from own ship (DESIGN §5)."""
+
+    NONE = 0
+    HEAD_ON = 1
+    OVERTAKING = 2
+    OVERTAKEN = 3
+    CROSSING_GIVE_WAY = 4
+    CROSSING_STAND_ON = 5
+    RULE18_GIVE_WAY = 6
+
+    @property
+    def rule(self) -> str:
+        """The COLREGS rule governing own ship in this encounter ('' for NONE)."""
+        return _RULES[self]
+
+    @property
+    def gives_way(self) -> bool:
+        """Own ship must act (head-on: both vessels alter to starboard)."""
+        return self in (
+            Encounter.HEAD_ON,
+            Encounter.OVERTAKING,
+            Encounter.CROSSING_GIVE_WAY,
+            Encounter.RULE18_GIVE_WAY,
+        )
+
+    @property
+    def stands_on(self) -> bool:
+        """Own ship keeps course and speed (Rule 17) until TCPA ≤ t_act."""
+        return self in (Encounter.OVERTAKEN, Encounter.CROSSING_STAND_ON)
+
+    @property
+    def label(self) -> str:
+        """Lower-case name for Diagnostics.encounter ('none', 'head_on', ...)."""
+        return self.name.lower()
+
+
+_RULES = {
+    Encounter.NONE: "",
+    Encounter.HEAD_ON: "Rule 14",
+    Encounter.OVERTAKING: "Rule 13",
+    Encounter.OVERTAKEN: "Rule 13",
+    Encounter.CROSSING_GIVE_WAY: "Rule 15",
+    Encounter.CROSSING_STAND_ON: "Rule 17",
+    Encounter.RULE18_GIVE_WAY: "Rule 18",
+}
+
+
+# --------------------------------------------------------------------------- classification
+
+
+def target_heading(tgt_psi, tgt_v) -> np.ndarray:
+    """Target heading, its course over ground atan2(ve, vn) where the heading is NaN (NaN if both unknown)."""
+    psi = np.asarray(tgt_psi, dtype=float).reshape(-1)
+    v = np.asarray(tgt_v, dtype=float).reshape(-1, 2)
+    cog = np.arctan2(v[:, 1], v[:, 0])
+    cog = np.where(np.hypot(v[:, 0], v[:, 1]) > 0.0, cog, np.nan)
+    return np.where(np.isnan(psi), cog, psi)
+
+
+def relative_bearings(own_p, own_psi: float, tgt_p, tgt_psi, tgt_v=None) -> tuple[np.ndarray, np.ndarray]:
+    """β (target from own bow) and β′ (own from target's bow), (N,) each in (-π, π], + to starboard.
+
+    ``tgt_psi`` (N,) may hold NaN where the heading is unknown; pass ``tgt_v`` (N, 2) to use the course
+    over ground there (a NaN remains where the target is also stopped).
+    """
+    own_p = np.asarray(own_p, dtype=float).reshape(2)
+    tgt_p = np.asarray(tgt_p, dtype=float).reshape(-1, 2)
+    psi_t = np.asarray(tgt_psi, dtype=float).reshape(-1)
+    if tgt_v is not None:
+        psi_t = target_heading(psi_t, tgt_v)
+    d = tgt_p - own_p
+    bearing = np.arctan2(d[:, 1], d[:, 0])  # own -> target, from north
+    beta = _wrap(bearing - own_psi)
+    beta_prime = _wrap(bearing + np.pi - psi_t)  # target -> own = bearing + π
+    return beta, beta_prime
+
+
+def classify(beta, beta_prime, nav_status, cfg: ColregsConfig) -> np.ndarray:
+    """Encounter class per target, (N,) int, in DESIGN §5's order (module docstring)."""
+    beta = np.asarray(beta, dtype=float).reshape(-1)
+    bp = np.asarray(beta_prime, dtype=float).reshape(-1)
+    nav = np.broadcast_to(np.asarray(nav_status, dtype=np.int64), beta.shape)
+    ab, th = abs(beta), abs(bp)
+    out = np.full(beta.shape, int(Encounter.NONE), dtype=np.int64)
+    conds = [
+        np.isin(nav, RULE18_STATUSES),
+        (ab <= cfg.head_on) & (th <= cfg.head_on),
+        th > cfg.abaft_beam,
+        ab > cfg.abaft_beam,
+        (beta >= 0.0) & (beta <= cfg.abaft_beam),
+        (beta < 0.0) & (beta >= -cfg.abaft_beam),
+    ]
+    kinds = [
+        Encounter.RULE18_GIVE_WAY,
+        Encounter.HEAD_ON,
+        Encounter.OVERTAKING,
+        Encounter.OVERTAKEN,
+        Encounter.CROSSING_GIVE_WAY,
+        Encounter.CROSSING_STAND_ON,
+    ]
+    undecided = ~np.isnan(beta)
+    for cond, kind in zip(conds, kinds, strict=True):
+        hit = undecided & cond
+        out[hit] = int(kind)
+        undecided &= ~hit
+    return out
+
+
+# --------------------------------------------------------------------------- encounter book
+
+
+@dataclass
+class EncounterRecord:
+    """One encounter with one target: its class (kept until it closes) and when it opened/closed."""
+
+    target_id: int
+    kind: Encounter  # class at first risk, kept while open
+    opened_us: int | None
+    closed_us: int | None = None
+    closed_by: str = ""  # 'cpa' (TCPA ≤ 0 and range > d2) or 'lost' (target no longer reported)
+
+
+class EncounterBook:
+    """Per-target encounter state: opens at μ_comp ≥ μ_on with TCPA > 0, closes at TCPA ≤ 0 and range > d2."""
+
+    def __init__(self, cfg: ColregsConfig):
+        self.cfg = cfg
+        self.open: dict[int, EncounterRecord] = {}
+        self.closed: list[EncounterRecord] = []
+
+    def update(self, ids, classes, mu_comp, tcpa, rng, d2, t_us: int | None = None) -> np.ndarray:
+        """Advance the book one tick; returns (N,) current encounter class per target (NONE when none open).
+
+        ``classes`` is this tick's ``classify`` result; an open encounter ignores it and keeps the class it
+        opened with. Ids not present this tick are closed as 'lost'. ``d2`` may be scalar or (N,).
+        """
+        ids = np.asarray(ids, dtype=np.int64).reshape(-1)
+        n = ids.shape[0]
+        classes = np.asarray(classes, dtype=np.int64).reshape(n)
+        mu = np.asarray(mu_comp, dtype=float).reshape(n)
+        tcpa = np.asarray(tcpa, dtype=float).reshape(n)
+        rng = np.asarray(rng, dtype=float).reshape(n)
+        d2 = np.broadcast_to(np.asarray(d2, dtype=float), (n,))
+        opens = (mu >= self.cfg.mu_on) & (tcpa > 0.0) & (classes != int(Encounter.NONE))
+        closes = (tcpa <= 0.0) & (rng > d2)
+        out = np.zeros(n, dtype=np.int64)
+        present = set()
+        for i, tid in enumerate(ids.tolist()):
+            present.add(tid)
+            rec = self.open.get(tid)
+            if rec is not None and closes[i]:
+                self._close(rec, t_us, "cpa")
+                rec = None
+            elif rec is None and opens[i]:
+                rec = EncounterRecord(tid, Encounter(int(classes[i])), t_us)
+                self.open[tid] = rec
+            if rec is not None:
+                out[i] = int(rec.kind)
+        for tid in [k for k in self.open if k not in present]:
+            self._close(self.open[tid], t_us, "lost")
+        return out
+
+    def _close(self, rec: EncounterRecord, t_us: int | None, why: str) -> None:
+        rec.closed_us, rec.closed_by = t_us, why
+        self.closed.append(rec)
+        del self.open[rec.target_id]
+
+    def kind(self, target_id: int) -> Encounter:
+        """Current class of one target's encounter (NONE when none is open)."""
+        rec = self.open.get(int(target_id))
+        return rec.kind if rec is not None else Encounter.NONE
+
+
+# --------------------------------------------------------------------------- hard filter (vo-colregs)
+
+
+def crosses_ahead(q, c, v_o) -> np.ndarray:
+    """Whether own (at q = P_A − P_B from the target, velocity c) crosses the target's course line ahead of it.
+
+    Broadcasts over leading axes: q, c, v_o (..., 2). The target's course line is P_B + s·v̂_o; own crosses
+    it at t* = −(q·n̂)/(c·n̂) > 0 (n̂ ⊥ v̂_o) and is then ahead of the target if (q + (c − v_o)t*)·v̂_o > 0.
+    No crossing (parallel, moving away, already across) and a stopped target give False.
+    """
+    q, c, v_o = (np.asarray(a, dtype=float) for a in (q, c, v_o))
+    speed = np.hypot(v_o[..., 0], v_o[..., 1])
+    safe = np.where(speed > 0.0, speed, 1.0)
+    un, ue = v_o[..., 0] / safe, v_o[..., 1] / safe
+    # n̂ = (-ue, un): starboard-to-port normal; the sign cancels in t*.
+    qn = -q[..., 0] * ue + q[..., 1] * un
+    cn = -c[..., 0] * ue + c[..., 1] * un
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t_star = np.where(cn != 0.0, -qn / np.where(cn != 0.0, cn, 1.0), -1.0)
+    w = c - v_o
+    along = (q[..., 0] + w[..., 0] * t_star) * un + (q[..., 1] + w[..., 1] * t_star) * ue
+    return (speed > 0.0) & (t_star > 0.0) & (along > 0.0)
+
+
+def hard_filter(
+    own_p,
+    own_psi: float,
+    own_v,
+    tgt_p,
+    tgt_v,
+    encounters,
+    v_d,
+    cfg: ColregsConfig,
+    *,
+    tcpa=None,
+) -> Callable[[np.ndarray], np.ndarray]:
+    """`candidate_filter` for the vo-colregs baseline: True where a candidate velocity breaks no open encounter's rule.
+
+    Per target (encounters (N,) int, current classes from EncounterBook):
+    - HEAD_ON: course not to port of ψ_d = atan2(v_d) (own_psi if v_d = 0) by more than port_turn_tol, i.e.
+      sin(course − ψ_d)·|c| ≥ −sin(tol)·|c| (a zero velocity, stopping, is allowed);
+    - CROSSING_GIVE_WAY, RULE18_GIVE_WAY: own must not cross the target's course line ahead of it
+      (``crosses_ahead``, relative motion with the target's reported velocity);
+    - CROSSING_STAND_ON, OVERTAKEN: keep v_d: course within standon_course_tol of ψ_d and speed within
+      standon_speed_tol of |v_d| (the same tolerance analysis judges by; v_d itself always passes). With
+      ``tcpa`` (N,) given, this is lifted where TCPA ≤ t_act (Rule 17(b)); without it, it always applies;
+    - OVERTAKING, NONE: no constraint.
+    """
+    own_p = np.asarray(own_p, dtype=float).reshape(2)
+    tgt_p = np.asarray(tgt_p, dtype=float).reshape(-1, 2)
+    tgt_v = np.asarray(tgt_v, dtype=float).reshape(-1, 2)
+    enc = np.asarray(encounters, dtype=np.int64).reshape(-1)
+    v_d = np.asarray(v_d, dtype=float).reshape(2)
+    if tgt_p.shape[0] != enc.shape[0] or tgt_v.shape[0] != enc.shape[0]:
+        raise ValueError(
+            f"hard_filter: {tgt_p.shape[0]} positions, {tgt_v.shape[0]} velocities, {enc.shape[0]} encounters"
+        )
+    u_d = float(np.hypot(v_d[0], v_d[1]))
+    psi_d = float(np.arctan2(v_d[1], v_d[0])) if u_d > 0.0 else float(own_psi)
+    standon = np.isin(enc, (int(Encounter.CROSSING_STAND_ON), int(Encounter.OVERTAKEN)))
+    if tcpa is not None:
+        standon &= np.asarray(tcpa, dtype=float).reshape(enc.shape) > cfg.t_act_s
+    head_on = bool(np.any(enc == int(Encounter.HEAD_ON)))
+    give = np.isin(enc, (int(Encounter.CROSSING_GIVE_WAY), int(Encounter.RULE18_GIVE_WAY)))
+    any_standon = bool(np.any(standon))
+    q = own_p - tgt_p[give]  # (G, 2) own relative to each give-way target
+    vo = tgt_v[give]
+    sin_tol = np.sin(cfg.port_turn_tol)
+    cd, sd = np.cos(psi_d), np.sin(psi_d)
+
+    def allowed(cands) -> np.ndarray:
+        c = np.asarray(cands, dtype=float).reshape(-1, 2)
+        ok = np.ones(c.shape[0], dtype=bool)
+        speed = np.hypot(c[:, 0], c[:, 1])
+        if head_on:
+            cross = cd * c[:, 1] - sd * c[:, 0]  # |c| sin(course − ψ_d), + to starboard
+            ok &= cross >= -sin_tol * speed
+        if q.shape[0]:
+            ok &= ~np.any(crosses_ahead(q[None, :, :], c[:, None, :], vo[None, :, :]), axis=1)
+        if any_standon:
+            course = np.arctan2(c[:, 1], c[:, 0])
+            keep = (np.abs(speed - u_d) <= cfg.standon_speed_tol_mps) & (
+                (np.abs(_wrap(course - psi_d)) <= cfg.standon_course_tol) | (speed == 0.0)
+            )
+            ok &= keep | np.all(c == v_d, axis=1)
+        return ok
+
+    return allowed
+
+
+# --------------------------------------------------------------------------- analysis verdicts
+
+
+class Verdict(NamedTuple):
+    """Outcome of judging one encounter: ``rule`` is e.g. 'Rule 14', or 'Rule 14: <what was broken>' when violated."""
+
+    violated: bool
+    rule: str
+
+
+def passed_side(own_psi, rel_p) -> np.ndarray:
+    """Side of own ship the target is on: −1 port (port-to-port when head-on), +1 starboard, 0 dead ahead/astern.
+
+    ``rel_p`` = P_target − P_own (..., 2), e.g. at CPA; ``own_psi`` own heading there (broadcasts).
+    """
+    rel_p = np.asarray(rel_p, dtype=float)
+    psi = np.asarray(own_psi, dtype=float)
+    cross = np.cos(psi) * rel_p[..., 1] - np.sin(psi) * rel_p[..., 0]  # + when target is to starboard
+    return np.sign(cross).astype(np.int64)
+
+
+def ahead_of_bow(rel_p, tgt_psi) -> np.ndarray:
+    """Whether own ship is ahead of the target's beam line, (P_own − P_target)·ψ̂_target > 0; rel_p = P_target − P_own."""
+    rel_p = np.asarray(rel_p, dtype=float)
+    psi = np.asarray(tgt_psi, dtype=float)
+    return -(rel_p[..., 0] * np.cos(psi) + rel_p[..., 1] * np.sin(psi)) > 0.0
+
+
+def crossed_ahead(own_p, tgt_p, tgt_psi) -> bool:
+    """Whether own ship crossed the target's course line ahead of the target's bow during a recorded window.
+
+    own_p, tgt_p (T, 2), tgt_psi (T,) on one time base. A crossing is a sign change (or a touch) of own's
+    lateral offset from the line through the target along its heading; it is ahead when own's along-track
+    offset at that sample pair is positive (the target would pass astern of own).
+    """
+    own_p = np.asarray(own_p, dtype=float).reshape(-1, 2)
+    tgt_p = np.asarray(tgt_p, dtype=float).reshape(-1, 2)
+    psi = np.asarray(tgt_psi, dtype=float).reshape(-1)
+    if own_p.shape[0] < 2:
+        return False
+    d = own_p - tgt_p
+    cs, sn = np.cos(psi), np.sin(psi)
+    lat = cs * d[:, 1] - sn * d[:, 0]
+    along = cs * d[:, 0] + sn * d[:, 1]
+    cross = (lat[:-1] * lat[1:] <= 0.0) & ~((lat[:-1] == 0.0) & (lat[1:] == 0.0))
+    # along-track offset interpolated to the crossing point
+    denom = lat[:-1] - lat[1:]
+    f = np.where(denom != 0.0, lat[:-1] / np.where(denom != 0.0, denom, 1.0), 0.0)
+    along_x = along[:-1] + f * (along[1:] - along[:-1])
+    return bool(np.any(cross & (along_x > 0.0)))
+
+
+def tcpa_series(own_p, own_v, tgt_p, tgt_v) -> np.ndarray:
+    """TCPA per sample (Eq 4 form: −P_AB·v_A|B / |v_A|B|²), +inf where the relative speed is zero."""
+    p = np.asarray(tgt_p, dtype=float).reshape(-1, 2) - np.asarray(own_p, dtype=float).reshape(-1, 2)
+    w = np.asarray(own_v, dtype=float).reshape(-1, 2) - np.asarray(tgt_v, dtype=float).reshape(-1, 2)
+    w2 = np.einsum("ij,ij->i", w, w)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.where(w2 > 0.0, np.einsum("ij,ij->i", p, w) / np.where(w2 > 0.0, w2, 1.0), np.inf)
+
+
+def judge_encounter(
+    kind,
+    own_p,
+    own_psi,
+    own_v,
+    psi_d,
+    u_d,
+    tgt_p,
+    tgt_v,
+    tgt_psi,
+    cfg: ColregsConfig,
+    *,
+    tcpa=None,
+    own_u=None,
+) -> Verdict:
+    """DESIGN §5 violation verdict for one encounter over its recorded window (T samples, open → close).
+
+    Arrays on one time base: own_p (T,2), own_psi (T,), own_v (T,2) over ground, psi_d (T,), u_d (T,)
+    own guidance (before avoidance), tgt_p (T,2), tgt_v (T,2), tgt_psi (T,) (NaN -> course over ground).
+    ``tcpa`` (T,) defaults to ``tcpa_series``; ``own_u`` (T,) measured surge, defaults to |own_v|.
+    - HEAD_ON: violated if the target passed on own's starboard at CPA (minimum range sample), or own's
+      heading was more than port_turn_tol to port of ψ_d at any sample with TCPA > 0;
+    - CROSSING_GIVE_WAY, RULE18_GIVE_WAY: violated if own crossed ahead of the target's bow (``crossed_ahead``);
+    - OVERTAKING, NONE: never (either side is allowed);
+    - CROSSING_STAND_ON, OVERTAKEN: violated if, at any sample with TCPA > t_act, |wrap(ψ − ψ_d)| >
+      standon_course_tol or |u − u_d| > standon_speed_tol.
+    """
+    kind = Encounter(int(kind))
+    own_p = np.asarray(own_p, dtype=float).reshape(-1, 2)
+    n = own_p.shape[0]
+    own_psi = np.asarray(own_psi, dtype=float).reshape(n)
+    own_v = np.asarray(own_v, dtype=float).reshape(n, 2)
+    psi_d = np.asarray(psi_d, dtype=float).reshape(n)
+    u_d = np.broadcast_to(np.asarray(u_d, dtype=float), (n,))
+    tgt_p = np.asarray(tgt_p, dtype=float).reshape(n, 2)
+    tgt_v = np.asarray(tgt_v, dtype=float).reshape(n, 2)
+    tgt_psi = target_heading(np.broadcast_to(np.asarray(tgt_psi, dtype=float), (n,)), tgt_v)
+    if n == 0 or kind in (Encounter.NONE, Encounter.OVERTAKING):
+        return Verdict(False, kind.rule)
+    tc = tcpa_series(own_p, own_v, tgt_p, tgt_v) if tcpa is None else np.asarray(tcpa, dtype=float).reshape(n)
+    if kind == Encounter.HEAD_ON:
+        rel = tgt_p - own_p
+        k = int(np.argmin(np.hypot(rel[:, 0], rel[:, 1])))
+        if passed_side(own_psi[k], rel[k]) > 0:
+            return Verdict(True, f"{kind.rule}: passed starboard to starboard")
+        dev = _wrap(own_psi - psi_d)
+        if np.any((tc > 0.0) & (dev < -cfg.port_turn_tol)):
+            return Verdict(True, f"{kind.rule}: own ship turned to port")
+        return Verdict(False, kind.rule)
+    if kind in (Encounter.CROSSING_GIVE_WAY, Encounter.RULE18_GIVE_WAY):
+        if crossed_ahead(own_p, tgt_p, tgt_psi):
+            return Verdict(True, f"{kind.rule}: crossed ahead of the target's bow")
+        return Verdict(False, kind.rule)
+    # stand-on (crossing or overtaken)
+    speed = np.hypot(own_v[:, 0], own_v[:, 1]) if own_u is None else np.asarray(own_u, dtype=float).reshape(n)
+    early = tc > cfg.t_act_s
+    bad_course = np.abs(_wrap(own_psi - psi_d)) > cfg.standon_course_tol
+    bad_speed = np.abs(speed - u_d) > cfg.standon_speed_tol_mps
+    if np.any(early & (bad_course | bad_speed)):
+        what = "course" if np.any(early & bad_course) else "speed"
+        return Verdict(True, f"{kind.rule}: stand-on vessel changed {what} while TCPA > t_act")
+    return Verdict(False, kind.rule)
