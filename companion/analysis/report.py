@@ -1,0 +1,156 @@
+"""Text reports: the encounter table and summary printed by ``companion sim``, and the paper's Table 2.
+
+All functions return strings (no printing) built from :mod:`companion.analysis.metrics` results.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+
+from companion.analysis.metrics import RunMetrics, success_pct
+
+# Paper labels for our method names (Qu & Cai 2022, Table 2).
+METHOD_LABELS = {
+    "vo": "Velocity Obstacle (VO)",
+    "vo-colregs": "VO with COLREGS Blindly Obeyed",
+    "tvo": "Proposed Method (TVO)",
+}
+
+
+def _fmt(x, spec: str = ".1f", none: str = "-") -> str:
+    if x is None:
+        return none
+    if isinstance(x, float) and not math.isfinite(x):
+        return none
+    return format(x, spec)
+
+
+def _table(headers: list[str], rows: list[list[str]], right: set[int] | None = None) -> str:
+    """Aligned plain-text table; columns in ``right`` are right-aligned (numbers)."""
+    right = right or set()
+    widths = [len(h) for h in headers]
+    for r in rows:
+        for i, c in enumerate(r):
+            widths[i] = max(widths[i], len(c))
+
+    def line(cells: list[str]) -> str:
+        out = []
+        for i, c in enumerate(cells):
+            out.append(c.rjust(widths[i]) if i in right else c.ljust(widths[i]))
+        return "  ".join(out).rstrip()
+
+    sep = "  ".join("-" * w for w in widths)
+    return "\n".join([line(headers), sep, *[line(r) for r in rows]])
+
+
+def _pct(p) -> str:
+    if p is None:
+        return "-"
+    return f"{p:.0f}%" if abs(p - round(p)) < 0.05 else f"{p:.1f}%"
+
+
+def _ahead(v) -> str:
+    return "-" if v is None else ("ahead" if v else "astern")
+
+
+def encounter_table(metrics: RunMetrics) -> str:
+    """One line per encounter: target, type, rule, CPA, separation, side, ahead/astern, verdict."""
+    headers = [
+        "target",
+        "t_open s",
+        "type",
+        "rule",
+        "CPA m",
+        "sep m",
+        "t_CPA s",
+        "side",
+        "ahead/astern",
+        "verdict",
+    ]
+    rows = []
+    for e in metrics.encounters:
+        if e.collision:
+            verdict = "COLLISION"
+            if e.violation:
+                verdict += "; " + e.violation_reason
+        elif e.violation:
+            verdict = "violated: " + e.violation_reason
+        else:
+            verdict = "compliant"
+        name = f"{e.target_name} ({e.target_id})" if e.target_name else str(e.target_id)
+        rows.append(
+            [
+                name,
+                _fmt(e.t_open_s, ".1f"),
+                e.type,
+                e.rule or "-",
+                _fmt(e.cpa_m, ".2f"),
+                _fmt(e.separation_m, ".2f"),
+                _fmt(e.t_cpa_s, ".1f"),
+                e.side,
+                _ahead(e.crossed_ahead),
+                verdict,
+            ]
+        )
+    if not rows:
+        return "no encounters"
+    return _table(headers, rows, right={1, 4, 5, 6})
+
+
+def summary(metrics: RunMetrics) -> str:
+    """Per-run totals, one ``key: value`` per line."""
+    m = metrics
+    goal = "yes" if m.goal_reached else "no"
+    if m.goal_reached and math.isfinite(m.goal_time_s):
+        goal += f" (at {m.goal_time_s:.1f} s)"
+    lines = [
+        f"scenario: {m.scenario}   method: {m.method}   seed: {m.seed}",
+        f"encounters: {len(m.encounters)}   collisions: {m.collisions}   violations: {m.violations}   "
+        f"success: {_fmt(success_pct(len(m.encounters), m.collisions), '.0f')} %",
+        f"min separation: {_fmt(m.min_separation_m, '.2f')} m (min centre distance {_fmt(m.min_distance_m, '.2f')} m)",
+        f"goal reached: {goal}",
+        f"path length: {_fmt(m.path_length_m, '.1f')} m   route deviation: mean {_fmt(m.route_deviation_mean_m, '.2f')} m, "
+        f"max {_fmt(m.route_deviation_max_m, '.2f')} m",
+        f"chattering: {_fmt(m.chattering_per_min, '.2f')} reversals/min ({m.chatter_reversals} reversals)   "
+        f"boxed in: {_fmt(m.boxed_in_s, '.1f')} s",
+        f"sim time: {_fmt(m.sim_time_s, '.1f')} s   wall time: {_fmt(m.wall_time_s, '.2f')} s",
+    ]
+    return "\n".join(lines)
+
+
+def _as_summed(row) -> dict:
+    if isinstance(row, RunMetrics):
+        return {
+            "n_encounters": len(row.encounters),
+            "collisions": row.collisions,
+            "violations": row.violations,
+        }
+    return dict(row)
+
+
+def table2(rows: Mapping[str, Mapping | RunMetrics]) -> str:
+    """The paper's Table 2 from ``{method: sum_metrics(...)}`` (a single RunMetrics is accepted too).
+
+    Successful percentage = (encounters − collisions) / encounters · 100, as in the paper (4 collisions
+    in 100 encounters -> 96 %). Known method names get the paper's labels.
+    """
+    headers = [
+        "Method",
+        "Number of encounters",
+        "Number of collisions",
+        "Number of violated rules",
+        "Successful percentage",
+    ]
+    body = []
+    for method, row in rows.items():
+        d = _as_summed(row)
+        n = int(d.get("n_encounters", len(d.get("encounters", []))))
+        c = int(d.get("collisions", 0))
+        v = int(d.get("violations", 0))
+        pct = success_pct(n, c)
+        body.append([METHOD_LABELS.get(method, method), str(n), str(c), str(v), _pct(pct)])
+    return _table(headers, body, right={1, 2, 3, 4})
+
+
+__all__ = ["METHOD_LABELS", "encounter_table", "summary", "table2"]
