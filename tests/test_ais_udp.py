@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import math
 import subprocess
@@ -96,13 +95,13 @@ def test_open_ais_link_from_config():
         open_ais_link(AISConfig.from_table({"source": "serial"}))
 
 
-@pytest.mark.skipif(importlib.util.find_spec("serial") is not None, reason="pyserial is installed")
-def test_serial_without_pyserial_is_a_clear_error():
+def test_serial_without_pyserial_is_a_clear_error(monkeypatch):
+    # pyserial is a dependency; hide it to check the message a broken install gets.
+    monkeypatch.setitem(sys.modules, "serial", None)
     with pytest.raises(AISLinkError, match="pyserial"):
         AISSerialSource("/dev/ttyUSB0")
 
 
-@pytest.mark.skipif(importlib.util.find_spec("serial") is None, reason="pyserial not installed")
 def test_serial_loopback_partial_lines():
     line = position_report_sentences(257000003, 59.9, 10.7, 1.0, 0.0, 0.0)[0]
     with AISSerialSource("loop://", 38400) as src:
