@@ -277,6 +277,38 @@ def test_target_met_twice_on_loops_gives_two_encounters():
     assert all(e.range_open_m < 25.0 for e in h.encounters)
 
 
+def test_segmentation_agrees_with_core_encounter_book():
+    # The same open/close rule as the avoidance's EncounterBook (one definition, DESIGN §5).
+    from companion.analysis.metrics import _risk_arrays
+    from companion.core import colregs
+
+    t = np.arange(0.0, 420.0 + 1e-9, 0.5)
+    p_own, psi_own = circle((0.0, 0.0), 30.0, -0.5 / 30.0, 0.0, t)
+    p_tgt, psi_tgt = circle((0.0, 0.0), 36.0, +0.5 / 36.0, 2.5, t)
+    log = make_log(t, p_own, [track(505, "F", p_tgt, t, psi=psi_tgt)], own_psi=psi_own, loop=True)
+    mu, tcpa, rng, d2 = _risk_arrays(log, PAPER, "recompute")
+    book = colregs.EncounterBook(PAPER.colregs)
+    for i in range(len(t)):
+        beta, bp = colregs.relative_bearings(p_own[i], psi_own[i], p_tgt[i : i + 1], psi_tgt[i : i + 1])
+        cls = colregs.classify(beta, bp, [15], PAPER.colregs)
+        book.update([505], cls, mu[i], tcpa[i], rng[i], d2, t_us=i)
+    recs = book.closed + list(book.open.values())
+    m = evaluate(log, PAPER)
+    assert [(r.opened_us, r.closed_us, int(r.kind)) for r in recs] == [
+        (round(e.t_open_s / 0.5), round(e.t_close_s / 0.5), e.type_code) for e in m.encounters
+    ]
+
+
+def test_target_lost_closes_encounter():
+    log = head_on(-5.0)
+    log.targets[0].p[(log.t > 40) & (log.t < 50)] = np.nan  # no data for 10 s, well before the CPA
+    m = evaluate(log, PAPER)
+    assert len(m.encounters) == 2
+    assert m.encounters[0].t_close_s == pytest.approx(40.5)
+    assert m.encounters[1].cpa_m == pytest.approx(5.0, abs=1e-6)
+    assert m.encounters[0].cpa_m > 5.0
+
+
 def test_no_targets():
     t = np.arange(0.0, 20.0, 0.5)
     m = evaluate(make_log(t, line((0.0, 0.0), (1.0, 0.0), t)), PAPER)
@@ -294,6 +326,10 @@ def test_mu_source_log_uses_logged_risk():
     assert len(evaluate(log, PAPER, mu_source="log").encounters) == 1
     with pytest.raises(ValueError):
         evaluate(log, PAPER, mu_source="bogus")
+    # a contact with no risk seen still opens (and counts as) an encounter
+    hit = evaluate(head_on(0.0), PAPER, mu_source="log")
+    assert len(hit.encounters) == 1 and hit.encounters[0].opened_by == "contact"
+    assert hit.collisions == 1 and hit.encounters[0].collision
 
 
 def test_chattering_per_minute():

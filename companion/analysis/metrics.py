@@ -12,7 +12,10 @@ How things are measured (the choices the paper leaves open):
   column instead (what the boat itself saw); TCPA and range still come from the trajectories.
 - *Encounters* follow DESIGN §5: one opens at the first sample where μ_comp ≥ μ_on with TCPA > 0
   ("first risk") and keeps the class it was given then (``core.colregs.classify`` on the logged
-  states at that sample) until it closes (TCPA ≤ 0 and range > d2). A target met again later (loops)
+  states at that sample) until it closes (TCPA ≤ 0 and range > d2, or the target's state is unknown
+  (NaN), EncounterBook's 'lost'; a test checks the split agrees with ``core.colregs.EncounterBook``,
+  which is not used directly because analysis needs sample indices and contact-opened encounters).
+  A target met again later (loops)
   opens a new encounter. A contact (see below) with no encounter open opens one too, so every
   collision belongs to an encounter and ``collisions <= len(encounters)``.
 - *Distances* between samples are interpolated: over each sample interval the relative position is
@@ -193,14 +196,19 @@ def route_distance(p: np.ndarray, route: np.ndarray, loop: bool = False) -> np.n
     if loop:
         a = np.vstack([a, route[-1:]])
         b = np.vstack([b, route[:1]])
-    ab = b - a  # (S, 2)
-    L2 = np.einsum("ij,ij->i", ab, ab)
-    ap = p[:, None, :] - a[None, :, :]  # (T, S, 2)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        s = np.einsum("tsk,sk->ts", ap, ab) / np.where(L2 > 0, L2, 1.0)
-    s = np.clip(s, 0.0, 1.0)
-    diff = ap - s[..., None] * ab[None, :, :]
-    return np.min(np.hypot(diff[..., 0], diff[..., 1]), axis=1)
+    abx, aby = (b - a).T  # (S,)
+    L2 = abx * abx + aby * aby
+    inv = np.where(L2 > 0, 1.0 / np.where(L2 > 0, L2, 1.0), 0.0)
+    out = np.empty(len(p))
+    chunk = max(1, 1_000_000 // max(len(a), 1))  # bound the (chunk, S) temporaries
+    for k in range(0, len(p), chunk):
+        apx = p[k : k + chunk, 0, None] - a[None, :, 0]  # (C, S)
+        apy = p[k : k + chunk, 1, None] - a[None, :, 1]
+        s = np.clip((apx * abx + apy * aby) * inv, 0.0, 1.0)
+        dx = apx - s * abx
+        dy = apy - s * aby
+        out[k : k + chunk] = np.sqrt(np.min(dx * dx + dy * dy, axis=1))
+    return out
 
 
 def count_reversals(angle: np.ndarray, deadband: float) -> int:
@@ -354,7 +362,8 @@ def evaluate(
             risk_on = (mu[:, j] >= cfg.mu_on) & (tcpa[:, j] > 0)
             if tcpa_horizon_s is not None:
                 risk_on &= tcpa[:, j] <= tcpa_horizon_s
-            close = (tcpa[:, j] <= 0) & (rng[:, j] > d2[j])
+            # closes at TCPA <= 0 and range > d2, or when the target is not known (EncounterBook's 'lost')
+            close = ((tcpa[:, j] <= 0) & (rng[:, j] > d2[j])) | ~np.isfinite(rng[:, j])
         for i0, i1, why in _segments(risk_on, close, contact):
             encounters.append(_encounter(log, method, j, i0, i1, why, dseg, sseg, mu, tcpa, rng, rsum))
 
@@ -400,6 +409,8 @@ def _encounter(log, method, j, i0, i1, why, dseg, sseg, mu, tcpa, rng, rsum) -> 
     T = len(t)
     own, tg = log.own, log.targets[j]
     last = (T - 1) if i1 is None else i1
+    while last > i0 and not np.isfinite(rng[last, j]):  # closed as lost: judge the known samples only
+        last -= 1
     # CPA over the intervals [i0, last] (interpolated).
     if last > i0 and len(dseg):
         ks = np.arange(i0, last)
