@@ -6,6 +6,8 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from companion.config import load_method
 from companion.core import colregs as cr
@@ -340,3 +342,27 @@ def test_judge_stand_on_deviation_only_counts_before_t_act():
     assert not _judge(
         E.CROSSING_STAND_ON, own_p, own_v, tgt_p, tgt_v, own_psi=psi_d, psi_d=psi_d, **kw
     ).violated
+
+
+# --------------------------------------------------------------------------- properties
+
+_ang = st.floats(-10.0, 10.0, allow_nan=False)
+_pos = st.floats(-1e4, 1e4, allow_nan=False)
+
+
+@settings(max_examples=200, deadline=None)
+@given(_pos, _pos, _ang, _pos, _pos, _ang)
+def test_bearings_in_range_and_every_geometry_classified(ox, oy, opsi, tx, ty, tpsi):
+    beta, bp = cr.relative_bearings([ox, oy], opsi, [[tx, ty]], [tpsi])
+    assert -math.pi < beta[0] <= math.pi and -math.pi < bp[0] <= math.pi
+    k = E(int(cr.classify(beta, bp, [15], CFG)[0]))
+    assert k != E.NONE and k != E.RULE18_GIVE_WAY
+    b, p = abs(beta[0]), abs(bp[0])
+    expected = {
+        E.HEAD_ON: b <= CFG.head_on and p <= CFG.head_on,
+        E.OVERTAKING: p > CFG.abaft_beam,
+        E.OVERTAKEN: b > CFG.abaft_beam,
+        E.CROSSING_GIVE_WAY: beta[0] >= 0,
+        E.CROSSING_STAND_ON: beta[0] < 0,
+    }
+    assert expected[k]
