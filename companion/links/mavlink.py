@@ -1,0 +1,509 @@
+"""MAVLink link to the autopilot (pymavlink, MAVLink 2): telemetry in, heartbeats, rates, commands, missions.
+
+`MavlinkLink` is single-threaded: ``poll()`` drains the connection and updates the latest state; the
+blocking helpers (``wait_heartbeat``, ``command``, ``get_param``, ``download_mission`` …) keep
+processing every message while they wait, so telemetry never stalls. The caller supplies nothing
+but the configuration; receive times come from ``clock`` (monotonic µs by default) — the link is an
+edge of the system, the core never sees a clock.
+
+In: HEARTBEAT (mode, armed), GLOBAL_POSITION_INT, ATTITUDE, GPS_RAW_INT, AIS_VESSEL (through
+`companion.links.ais.AISVesselReceiver`). ``own_state(t_us)`` gives an `OwnState` in the local NED
+frame of ``origin`` (configured, else the first position fix). Out: HEARTBEAT at 1 Hz as
+MAV_TYPE_ONBOARD_CONTROLLER; the setpoint streams live in `companion.links.mavlink_out`.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import time
+from collections import deque
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+os.environ.setdefault("MAVLINK20", "1")
+from pymavlink import mavutil  # noqa: E402
+
+from companion.config import ConfigError, _p, build  # noqa: E402
+from companion.core.geometry import geodetic_to_ned, wrap_angle  # noqa: E402
+from companion.core.types import OwnState, TargetReport  # noqa: E402
+
+mav = mavutil.mavlink
+
+# ArduPilot Rover custom_mode numbers.
+ROVER_MODES = {"MANUAL": 0, "ACRO": 1, "STEERING": 3, "HOLD": 4, "LOITER": 5, "FOLLOW": 6, "SIMPLE": 7,
+               "DOCK": 8, "CIRCLE": 9, "AUTO": 10, "RTL": 11, "SMART_RTL": 12, "GUIDED": 15, "INITIALISING": 16}
+ROVER_MODE_NAMES = {v: k for k, v in ROVER_MODES.items()}
+
+# REQUEST_DATA_STREAM group of each message (ArduPilot's stream layout): the fallback for rates.
+DATA_STREAM_OF = {
+    "GLOBAL_POSITION_INT": mav.MAV_DATA_STREAM_POSITION,
+    "ATTITUDE": mav.MAV_DATA_STREAM_EXTRA1,
+    "GPS_RAW_INT": mav.MAV_DATA_STREAM_EXTENDED_STATUS,
+    "SYS_STATUS": mav.MAV_DATA_STREAM_EXTENDED_STATUS,
+    "MISSION_CURRENT": mav.MAV_DATA_STREAM_EXTENDED_STATUS,
+    "SERVO_OUTPUT_RAW": mav.MAV_DATA_STREAM_RC_CHANNELS,
+    "RC_CHANNELS": mav.MAV_DATA_STREAM_RC_CHANNELS,
+}
+
+
+class MavlinkError(RuntimeError):
+    """The autopilot did not answer, refused, or is not what the configuration expects."""
+
+
+@dataclass(frozen=True, kw_only=True)
+class MavlinkConfig:
+    """[mavlink] section. Connection strings are pymavlink's: udpin:, udpout:, tcp:, tcpin:, /dev/tty…"""
+
+    connection: str  # e.g. "udpin:127.0.0.1:14551"
+    baud: int = _p("baud", 1200, default=115200)  # serial only
+    sysid: int = _p("-", 1, 255, default=1)  # our system id (1 = same system as the autopilot)
+    compid: int = _p("-", 1, 255, default=191)  # MAV_COMP_ID_ONBOARD_COMPUTER
+    target_sysid: int = _p("-", 0, 255, default=0)  # 0 = take it from the autopilot's heartbeat
+    target_compid: int = _p("-", 0, 255, default=1)  # MAV_COMP_ID_AUTOPILOT1
+    heartbeat_hz: float = _p("Hz", 0.0, 10.0, lo_open=True, default=1.0)
+    heartbeat_timeout_s: float = _p("s", 0.0, lo_open=True, default=10.0)  # waiting for the autopilot
+    command_timeout_s: float = _p("s", 0.0, lo_open=True, default=1.5)  # per attempt
+    command_retries: int = _p("-", 0, 10, default=2)
+    position_hz: float = _p("Hz", 0.0, 100.0, default=10.0)  # GLOBAL_POSITION_INT
+    attitude_hz: float = _p("Hz", 0.0, 100.0, default=20.0)  # ATTITUDE
+    gps_hz: float = _p("Hz", 0.0, 100.0, default=2.0)  # GPS_RAW_INT
+    servo_hz: float = _p("Hz", 0.0, 100.0, default=5.0)  # SERVO_OUTPUT_RAW (rc_override confirmation)
+    rc_hz: float = _p("Hz", 0.0, 100.0, default=2.0)  # RC_CHANNELS (operator switch)
+    origin_lat_deg: float | None = _p("deg", -90.0, 90.0, default=None)  # None: first position fix
+    origin_lon_deg: float | None = _p("deg", -180.0, 180.0, default=None)
+    origin_h_m: float = _p("m", default=0.0)
+    own_mmsi: int | None = _p("-", 0, 999_999_999, default=None)  # dropped from AIS_VESSEL
+
+    @staticmethod
+    def from_table(table: dict, prefix: str = "mavlink.") -> MavlinkConfig:
+        cfg = build(MavlinkConfig, table, prefix)
+        if (cfg.origin_lat_deg is None) != (cfg.origin_lon_deg is None):
+            raise ConfigError(f"{prefix}origin_lat_deg/origin_lon_deg: give both or neither")
+        return cfg
+
+    @property
+    def origin(self) -> tuple[float, float, float] | None:
+        if self.origin_lat_deg is None or self.origin_lon_deg is None:
+            return None
+        return (self.origin_lat_deg, self.origin_lon_deg, self.origin_h_m)
+
+
+@dataclass(frozen=True)
+class Heartbeat:
+    """The autopilot's last HEARTBEAT."""
+
+    t_us: int
+    sysid: int
+    compid: int
+    type: int
+    autopilot: int
+    base_mode: int
+    custom_mode: int
+    system_status: int
+
+    @property
+    def armed(self) -> bool:
+        return bool(self.base_mode & mav.MAV_MODE_FLAG_SAFETY_ARMED)
+
+    @property
+    def mode(self) -> str:
+        return ROVER_MODE_NAMES.get(self.custom_mode, str(self.custom_mode))
+
+
+@dataclass(frozen=True)
+class GpsStatus:
+    t_us: int
+    fix_type: int
+    satellites: int
+
+
+@dataclass
+class MissionItem:
+    """One mission item as MISSION_ITEM_INT carries it (x, y in 1e-7 degrees for global frames)."""
+
+    seq: int
+    frame: int
+    command: int
+    x: int
+    y: int
+    z: float
+    params: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
+    current: int = 0
+    autocontinue: int = 1
+
+    @property
+    def lat(self) -> float:
+        return self.x / 1e7
+
+    @property
+    def lon(self) -> float:
+        return self.y / 1e7
+
+
+def waypoint(seq: int, lat: float, lon: float, alt: float = 0.0) -> MissionItem:
+    """A NAV_WAYPOINT in MAV_FRAME_GLOBAL_RELATIVE_ALT_INT."""
+    return MissionItem(seq, mav.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, mav.MAV_CMD_NAV_WAYPOINT,
+                       int(round(lat * 1e7)), int(round(lon * 1e7)), float(alt))
+
+
+def _monotonic_us() -> int:
+    return time.monotonic_ns() // 1000
+
+
+def _text(v: Any) -> str:
+    if isinstance(v, bytes):
+        v = v.decode("ascii", errors="replace")
+    return str(v).rstrip("\x00")
+
+
+class MavlinkLink:
+    """One pymavlink connection to one autopilot."""
+
+    def __init__(self, cfg: MavlinkConfig, *, clock: Callable[[], int] = _monotonic_us,
+                 on_message: Callable[[Any, int], None] | None = None):
+        self.cfg = cfg
+        self.clock = clock
+        self.on_message = on_message  # every received message with its receive time (recorder)
+        self.conn: Any = None
+        self.origin = cfg.origin
+        self.target_system = cfg.target_sysid
+        self.target_component = cfg.target_compid
+        self.heartbeat: Heartbeat | None = None
+        self.gps: GpsStatus | None = None
+        self.last: dict[str, tuple[int, Any]] = {}  # type -> (t_rx_us, msg)
+        self.statustexts: deque[tuple[int, int, str]] = deque(maxlen=100)  # (t_us, severity, text)
+        self._pos: tuple[int, Any] | None = None
+        self._att: tuple[int, Any] | None = None
+        self._targets: deque[TargetReport] = deque(maxlen=1000)
+        self._next_hb_us = 0
+        self._boot_us = clock()
+        from .ais import AISVesselReceiver  # noqa: PLC0415 - the AIS module is optional for this link
+
+        self.ais = AISVesselReceiver(self.origin, cfg.own_mmsi)
+
+    # ------------------------------------------------------------------ connection
+    def open(self) -> MavlinkLink:
+        if self.conn is None:
+            self.conn = mavutil.mavlink_connection(self.cfg.connection, baud=self.cfg.baud,
+                                                   source_system=self.cfg.sysid, source_component=self.cfg.compid,
+                                                   autoreconnect=True)
+        return self
+
+    def close(self) -> None:
+        if self.conn is not None:
+            try:
+                self.conn.close()
+            finally:
+                self.conn = None
+
+    def __enter__(self) -> MavlinkLink:
+        return self.open()
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    @property
+    def mav(self) -> Any:
+        return self.conn.mav
+
+    @property
+    def time_boot_ms(self) -> int:
+        return ((self.clock() - self._boot_us) // 1000) & 0xFFFFFFFF
+
+    # ------------------------------------------------------------------ receiving
+    def poll(self, timeout_s: float = 0.0, until: Callable[[Any], bool] | None = None) -> Any:
+        """Process incoming messages for up to ``timeout_s`` (0: whatever is waiting); heartbeat when due.
+        With ``until``, return the first message it accepts (None on timeout)."""
+        deadline = time.monotonic() + timeout_s
+        while True:
+            self.send_heartbeat_if_due()
+            remaining = deadline - time.monotonic()
+            try:
+                msg = self.conn.recv_match(blocking=remaining > 0, timeout=max(0.0, min(remaining, 0.05)))
+            except (OSError, ConnectionError):
+                msg = None
+            if msg is not None:
+                self._dispatch(msg)
+                if until is not None and until(msg):
+                    return msg
+                continue
+            if time.monotonic() >= deadline:
+                return None
+
+    def _dispatch(self, msg: Any) -> None:
+        t = msg.get_type()
+        if t == "BAD_DATA":
+            return
+        now = self.clock()
+        self.last[t] = (now, msg)
+        if self.on_message is not None:
+            self.on_message(msg, now)
+        src = msg.get_srcSystem()
+        if t == "HEARTBEAT":
+            if msg.autopilot == mav.MAV_AUTOPILOT_INVALID or msg.type in (mav.MAV_TYPE_GCS,
+                                                                        mav.MAV_TYPE_ONBOARD_CONTROLLER):
+                return
+            if self.target_system and src != self.target_system:
+                return
+            if msg.get_srcComponent() != self.target_component:
+                return
+            if not self.target_system:
+                self.target_system = src
+            self.heartbeat = Heartbeat(now, src, msg.get_srcComponent(), msg.type, msg.autopilot, msg.base_mode,
+                                       msg.custom_mode, msg.system_status)
+            return
+        if self.target_system and src != self.target_system:
+            return
+        if t == "GLOBAL_POSITION_INT":
+            if self.origin is None and (msg.lat or msg.lon):
+                self.origin = (msg.lat / 1e7, msg.lon / 1e7, self.cfg.origin_h_m)
+                self.ais.origin = self.origin
+            self._pos = (now, msg)
+        elif t == "ATTITUDE":
+            self._att = (now, msg)
+        elif t == "GPS_RAW_INT":
+            self.gps = GpsStatus(now, msg.fix_type, msg.satellites_visible)
+        elif t == "AIS_VESSEL":
+            rep = self.ais.handle(msg, now)
+            if rep is not None:
+                self._targets.append(rep)
+        elif t == "STATUSTEXT":
+            self.statustexts.append((now, msg.severity, _text(msg.text)))
+
+    def wait_heartbeat(self, timeout_s: float | None = None) -> Heartbeat:
+        """Wait for the autopilot's HEARTBEAT (sending ours meanwhile)."""
+        timeout_s = self.cfg.heartbeat_timeout_s if timeout_s is None else timeout_s
+        self.heartbeat = None
+        deadline = time.monotonic() + timeout_s
+        while self.heartbeat is None:
+            if time.monotonic() >= deadline:
+                raise MavlinkError(f"no autopilot HEARTBEAT on {self.cfg.connection} within {timeout_s:g} s")
+            self.poll(0.1, until=lambda m: m.get_type() == "HEARTBEAT" and self.heartbeat is not None)
+        return self.heartbeat
+
+    # ------------------------------------------------------------------ state out of telemetry
+    def own_state(self, t_us: int | None = None) -> OwnState | None:
+        """The latest GLOBAL_POSITION_INT + ATTITUDE as an `OwnState` (None before both a fix and an origin)."""
+        if self._pos is None or self.origin is None:
+            return None
+        t_pos, p = self._pos
+        x, y = geodetic_to_ned(p.lat / 1e7, p.lon / 1e7, self.origin)
+        psi, r, t_att = float("nan"), float("nan"), None
+        if self._att is not None:
+            t_att, a = self._att
+            psi, r = float(wrap_angle(a.yaw)), float(a.yawspeed)
+        elif p.hdg != 65535:
+            psi = float(wrap_angle(math.radians(p.hdg / 100.0)))
+        return OwnState(t_us=int(self.clock() if t_us is None else t_us), x=float(x), y=float(y),
+                        vn=p.vx / 100.0, ve=p.vy / 100.0, psi=psi, r=r, pos_t_us=t_pos, att_t_us=t_att)
+
+    def target_reports(self) -> list[TargetReport]:
+        """AIS_VESSEL reports received since the last call (deduplicated, own MMSI dropped)."""
+        out = list(self._targets)
+        self._targets.clear()
+        return out
+
+    @property
+    def mode(self) -> str | None:
+        return None if self.heartbeat is None else self.heartbeat.mode
+
+    @property
+    def armed(self) -> bool:
+        return self.heartbeat is not None and self.heartbeat.armed
+
+    # ------------------------------------------------------------------ sending
+    def send_heartbeat(self) -> None:
+        self.mav.heartbeat_send(mav.MAV_TYPE_ONBOARD_CONTROLLER, mav.MAV_AUTOPILOT_INVALID, 0, 0,
+                                mav.MAV_STATE_ACTIVE)
+
+    def send_heartbeat_if_due(self) -> None:
+        now = self.clock()
+        if now >= self._next_hb_us:
+            self._next_hb_us = now + int(1e6 / self.cfg.heartbeat_hz)
+            try:
+                self.send_heartbeat()
+            except OSError:
+                pass
+
+    def send_statustext(self, text: str, severity: int = 6) -> None:
+        """STATUSTEXT (severity 6 = MAV_SEVERITY_INFO), chunked at 50 characters with a shared id."""
+        data = text.encode("utf-8", errors="replace")
+        chunks = [data[i:i + 50] for i in range(0, max(len(data), 1), 50)]
+        msg_id = (self.clock() // 1000) % 65535 + 1 if len(chunks) > 1 else 0
+        for i, chunk in enumerate(chunks):
+            self.mav.statustext_send(severity, chunk, msg_id, i)
+
+    def send_named_value_float(self, name: str, value: float) -> None:
+        self.mav.named_value_float_send(self.time_boot_ms, name.encode("ascii")[:10], float(value))
+
+    def command(self, command: int, *params: float, timeout_s: float | None = None,
+                retries: int | None = None) -> int | None:
+        """COMMAND_LONG with up to 7 params; the COMMAND_ACK result, or None if never acknowledged."""
+        p = [float(v) for v in params] + [0.0] * (7 - len(params))
+        timeout_s = self.cfg.command_timeout_s if timeout_s is None else timeout_s
+        retries = self.cfg.command_retries if retries is None else retries
+        for attempt in range(retries + 1):
+            self.mav.command_long_send(self.target_system, self.target_component, command, attempt, *p)
+            ack = self.poll(timeout_s, until=lambda m: m.get_type() == "COMMAND_ACK" and m.command == command)
+            if ack is not None:
+                return int(ack.result)
+        return None
+
+    def set_message_interval(self, name: str, hz: float) -> bool:
+        """Ask for message ``name`` at ``hz`` (0: stop) with MAV_CMD_SET_MESSAGE_INTERVAL; falls back to
+        REQUEST_DATA_STREAM for the message's stream group (which sets every message in the group)."""
+        msg_id = getattr(mav, f"MAVLINK_MSG_ID_{name}")
+        interval = -1 if hz <= 0 else int(round(1e6 / hz))
+        if self.command(mav.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, interval) == mav.MAV_RESULT_ACCEPTED:
+            return True
+        stream = DATA_STREAM_OF.get(name)
+        if stream is None:
+            return False
+        rate = max(1, int(round(hz))) if hz > 0 else 0
+        self.mav.request_data_stream_send(self.target_system, self.target_component, stream, rate, int(hz > 0))
+        return False
+
+    def request_rates(self) -> dict[str, bool]:
+        """The configured telemetry rates; True per message where SET_MESSAGE_INTERVAL was accepted."""
+        c = self.cfg
+        want = {"GLOBAL_POSITION_INT": c.position_hz, "ATTITUDE": c.attitude_hz, "GPS_RAW_INT": c.gps_hz,
+                "SERVO_OUTPUT_RAW": c.servo_hz, "RC_CHANNELS": c.rc_hz}
+        return {name: self.set_message_interval(name, hz) for name, hz in want.items() if hz > 0}
+
+    def set_mode(self, mode: str | int, timeout_s: float = 3.0) -> bool:
+        """MAV_CMD_DO_SET_MODE (SET_MODE if the command is unsupported); True once HEARTBEAT shows it."""
+        num = ROVER_MODES[mode.upper()] if isinstance(mode, str) else int(mode)
+        res = self.command(mav.MAV_CMD_DO_SET_MODE, mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, num)
+        if res in (None, mav.MAV_RESULT_UNSUPPORTED):
+            self.mav.set_mode_send(self.target_system, mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, num)
+        elif res != mav.MAV_RESULT_ACCEPTED:
+            return False
+        return self._wait_heartbeat_state(lambda hb: hb.custom_mode == num, timeout_s)
+
+    def arm(self, arm: bool = True, force: bool = False, timeout_s: float = 3.0) -> bool:
+        """MAV_CMD_COMPONENT_ARM_DISARM; True once HEARTBEAT shows the state."""
+        res = self.command(mav.MAV_CMD_COMPONENT_ARM_DISARM, 1.0 if arm else 0.0, 21196.0 if force else 0.0)
+        if res != mav.MAV_RESULT_ACCEPTED:
+            return False
+        return self._wait_heartbeat_state(lambda hb: hb.armed == arm, timeout_s)
+
+    def _wait_heartbeat_state(self, pred: Callable[[Heartbeat], bool], timeout_s: float) -> bool:
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            if self.heartbeat is not None and pred(self.heartbeat):
+                return True
+            self.poll(0.1, until=lambda m: m.get_type() == "HEARTBEAT")
+        return self.heartbeat is not None and pred(self.heartbeat)
+
+    # ------------------------------------------------------------------ params
+    def get_param(self, name: str, timeout_s: float = 1.0, retries: int = 2) -> float | None:
+        for _ in range(retries + 1):
+            self.mav.param_request_read_send(self.target_system, self.target_component, name.encode(), -1)
+            msg = self.poll(timeout_s, until=lambda m: m.get_type() == "PARAM_VALUE" and _text(m.param_id) == name)
+            if msg is not None:
+                return float(msg.param_value)
+        return None
+
+    def set_param(self, name: str, value: float, timeout_s: float = 1.0, retries: int = 2) -> bool:
+        for _ in range(retries + 1):
+            self.mav.param_set_send(self.target_system, self.target_component, name.encode(), float(value),
+                                    mav.MAV_PARAM_TYPE_REAL32)
+            msg = self.poll(timeout_s, until=lambda m: m.get_type() == "PARAM_VALUE" and _text(m.param_id) == name)
+            if msg is not None:
+                return abs(msg.param_value - value) <= 1e-6 * max(1.0, abs(value))
+        return False
+
+    def gcs_sysid(self) -> int:
+        """The autopilot's GCS system id: MAV_GCS_SYSID (Rover 4.7) or SYSID_MYGCS (≤ 4.6)."""
+        for name in ("MAV_GCS_SYSID", "SYSID_MYGCS"):
+            v = self.get_param(name, retries=1)
+            if v is not None:
+                return int(v)
+        raise MavlinkError("autopilot has neither MAV_GCS_SYSID nor SYSID_MYGCS")
+
+    # ------------------------------------------------------------------ missions
+    def download_mission(self, timeout_s: float = 1.0, retries: int = 3) -> list[MissionItem]:
+        """MISSION_REQUEST_LIST -> MISSION_COUNT -> MISSION_REQUEST_INT/MISSION_ITEM_INT … -> MISSION_ACK."""
+        count = None
+        for _ in range(retries + 1):
+            self.mav.mission_request_list_send(self.target_system, self.target_component,
+                                               mav.MAV_MISSION_TYPE_MISSION)
+            msg = self.poll(timeout_s, until=lambda m: m.get_type() == "MISSION_COUNT")
+            if msg is not None:
+                count = msg.count
+                break
+        if count is None:
+            raise MavlinkError("mission download: no MISSION_COUNT")
+        items: list[MissionItem] = []
+        while len(items) < count:
+            seq = len(items)
+            for _ in range(retries + 1):
+                self.mav.mission_request_int_send(self.target_system, self.target_component, seq,
+                                                  mav.MAV_MISSION_TYPE_MISSION)
+                msg = self.poll(timeout_s, until=lambda m, s=seq: m.get_type() == "MISSION_ITEM_INT" and m.seq == s)
+                if msg is not None:
+                    items.append(MissionItem(msg.seq, msg.frame, msg.command, msg.x, msg.y, msg.z,
+                                             (msg.param1, msg.param2, msg.param3, msg.param4), msg.current,
+                                             msg.autocontinue))
+                    break
+            else:
+                raise MavlinkError(f"mission download: no MISSION_ITEM_INT {seq}")
+        self.mav.mission_ack_send(self.target_system, self.target_component, mav.MAV_MISSION_ACCEPTED,
+                                  mav.MAV_MISSION_TYPE_MISSION)
+        return items
+
+    def upload_mission(self, items: list[MissionItem], timeout_s: float = 5.0) -> bool:
+        """MISSION_COUNT, then answer MISSION_REQUEST_INT / MISSION_REQUEST until MISSION_ACK.
+        ArduPilot keeps seq 0 as home: pass the home (or a placeholder) as item 0."""
+        items = [MissionItem(i, it.frame, it.command, it.x, it.y, it.z, it.params, 0, it.autocontinue)
+                 for i, it in enumerate(items)]
+        self.mav.mission_count_send(self.target_system, self.target_component, len(items),
+                                    mav.MAV_MISSION_TYPE_MISSION)
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            msg = self.poll(min(1.0, deadline - time.monotonic()),
+                            until=lambda m: m.get_type() in ("MISSION_REQUEST_INT", "MISSION_REQUEST", "MISSION_ACK"))
+            if msg is None:
+                continue
+            if msg.get_type() == "MISSION_ACK":
+                return msg.type == mav.MAV_MISSION_ACCEPTED
+            if 0 <= msg.seq < len(items):
+                it = items[msg.seq]
+                self.mav.mission_item_int_send(self.target_system, self.target_component, it.seq, it.frame,
+                                               it.command, it.current, it.autocontinue, *it.params, it.x, it.y,
+                                               it.z, mav.MAV_MISSION_TYPE_MISSION)
+        return False
+
+    def mission_waypoints_ned(self, items: list[MissionItem]) -> list[tuple[float, float]]:
+        """NAV_WAYPOINT items after seq 0 (home) as local NED (north, east), m."""
+        if self.origin is None:
+            raise MavlinkError("no origin yet: wait for a position fix or configure one")
+        out = []
+        for it in items:
+            if it.seq == 0 or it.command != mav.MAV_CMD_NAV_WAYPOINT:
+                continue
+            n, e = geodetic_to_ned(it.lat, it.lon, self.origin)
+            out.append((float(n), float(e)))
+        return out
+
+
+@dataclass
+class LinkSummary:
+    """What `connect` found (printed by the daemon at start)."""
+
+    heartbeat: Heartbeat
+    rates: dict[str, bool] = field(default_factory=dict)
+
+
+def connect(cfg: MavlinkConfig, **kw) -> tuple[MavlinkLink, LinkSummary]:
+    """Open, wait for the autopilot's heartbeat, ask for the telemetry rates."""
+    link = MavlinkLink(cfg, **kw).open()
+    try:
+        hb = link.wait_heartbeat()
+        rates = link.request_rates()
+    except BaseException:
+        link.close()
+        raise
+    return link, LinkSummary(hb, rates)

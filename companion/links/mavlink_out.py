@@ -1,0 +1,255 @@
+"""Setpoints out over MAVLink: the three output modes with ArduPilot Rover's semantics (DESIGN §8).
+
+- ``rc_override``: RC_CHANNELS_OVERRIDE in MANUAL, PILOT_STEER_TYPE=1 (two paddles): ch1 = left thruster,
+  ch3 = right, PWM = trim + cmd·(max − trim) (cmd ≥ 0) or trim + cmd·(trim − min). Rover accepts it only
+  from its GCS system id (MAV_GCS_SYSID 4.7 / SYSID_MYGCS ≤ 4.6), so overrides are sent with that id as
+  source. Cost: ArduPilot then counts the companion as its ground station, which can hide a lost GCS
+  from the GCS failsafe. Rover drops overrides after RC_OVERRIDE_TIME (a dead-man if we die). The first
+  non-neutral override must show up on SERVO_OUTPUT_RAW servo1/servo3, else `OutputError`.
+  Neutral: 1500 µs on both (failsafe stop). Release (orderly exit): 0 on ch1-8 (MAVLink: "0 = release
+  this channel back to the RC radio"; UINT16_MAX = ignore; ch9-18 use 0/UINT16_MAX = ignore,
+  UINT16_MAX−1 = release — we never touch ch9-18).
+- ``guided_velocity``: SET_POSITION_TARGET_LOCAL_NED, MAV_FRAME_LOCAL_NED, type_mask 3559 (velocity only,
+  no yaw: with a yaw Rover drives astern for vx < 0), |v| capped at WP_SPEED read at start.
+  Neutral: zero velocity, then HOLD.
+- ``attitude_target``: SET_ATTITUDE_TARGET, type_mask 131 (body yaw rate + thrust): thrust = u_c / WP_SPEED,
+  body_yaw_rate = ψ̇_c + K·wrap(ψ_c − ψ). Neutral: zero thrust and yaw rate.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+from companion.config import _p, build
+from companion.core.geometry import wrap_angle
+from companion.core.types import ThrusterCommand
+
+from .mavlink import MavlinkError, MavlinkLink, mav
+
+OUTPUT_MODES = ("rc_override", "guided_velocity", "attitude_target")
+TYPE_MASK_VELOCITY = 3559  # ignore position, vz, acceleration, yaw, yaw rate
+TYPE_MASK_YAWRATE_THRUST = 131  # ignore body roll/pitch rate and attitude
+UINT16_MAX = 65535
+
+
+class OutputError(MavlinkError):
+    """The autopilot does not take our setpoints (wrong GCS id, params, mode, no servo response)."""
+
+
+@dataclass(frozen=True, kw_only=True)
+class OutputConfig:
+    """[output] section."""
+
+    mode: str = field(metadata={"choices": OUTPUT_MODES})
+    rate_hz: float = _p("Hz", 5.0, 100.0, default=10.0)  # setpoint stream (>= 5 Hz)
+    pwm_min: int = _p("us", 800, 1500, default=1100)
+    pwm_trim: int = _p("us", 1000, 2000, default=1500)
+    pwm_max: int = _p("us", 1500, 2200, default=1900)
+    left_channel: int = _p("-", 1, 8, default=1)
+    right_channel: int = _p("-", 1, 8, default=3)
+    confirm_timeout_s: float = _p("s", 0.0, lo_open=True, default=3.0)  # first override -> SERVO_OUTPUT_RAW
+    confirm_tolerance_us: int = _p("us", 1, 500, default=60)
+    yaw_gain: float = _p("1/s", 0.0, default=1.0)  # K of body_yaw_rate = psi_c_dot + K wrap(psi_c - psi)
+    max_yaw_rate_rps: float = _p("rad/s", 0.0, lo_open=True, default=1.0)
+    wp_speed_mps: float | None = _p("m/s", 0.0, lo_open=True, default=None)  # None: read WP_SPEED
+
+    @staticmethod
+    def from_table(table: dict, prefix: str = "output.") -> OutputConfig:
+        return build(OutputConfig, table, prefix)
+
+
+@dataclass(frozen=True)
+class Setpoint:
+    """What one control tick hands to the output: each mode reads the fields it needs."""
+
+    t_us: int
+    command: ThrusterCommand | None = None  # rc_override
+    v_r: tuple[float, float] | None = None  # guided_velocity: (north, east) m/s
+    u_c: float = float("nan")  # attitude_target: commanded speed, m/s
+    psi_c: float = float("nan")  # commanded course, rad
+    psi_c_dot: float = 0.0  # its rate, rad/s
+    psi: float = float("nan")  # measured heading, rad
+
+
+class Output:
+    """Base: ``start()`` once (reads params), ``send(sp)`` every tick, ``neutral()`` / ``release()``."""
+
+    mode = ""
+    required_mode = ""  # the autopilot mode this output needs (daemon stops when it changes)
+
+    def __init__(self, link: MavlinkLink, cfg: OutputConfig):
+        self.link, self.cfg = link, cfg
+        self.sent = 0
+
+    def start(self) -> None:  # pragma: no cover - overridden
+        pass
+
+    def send(self, sp: Setpoint) -> None:  # pragma: no cover - overridden
+        raise NotImplementedError
+
+    def neutral(self) -> None:  # pragma: no cover - overridden
+        raise NotImplementedError
+
+    def release(self) -> None:
+        self.neutral()
+
+    def check(self) -> None:
+        """Raise `OutputError` if the autopilot demonstrably ignores us (rc_override confirmation)."""
+
+    def _wp_speed(self) -> float:
+        if self.cfg.wp_speed_mps is not None:
+            return self.cfg.wp_speed_mps
+        v = self.link.get_param("WP_SPEED")
+        if v is None or not v > 0:
+            raise OutputError(f"{self.mode}: could not read WP_SPEED (got {v!r})")
+        return float(v)
+
+
+class RcOverrideOutput(Output):
+    mode, required_mode = "rc_override", "MANUAL"
+
+    def __init__(self, link: MavlinkLink, cfg: OutputConfig):
+        super().__init__(link, cfg)
+        self.gcs_sysid: int | None = None
+        self.confirmed = False
+        self._probe: tuple[int, int, int] | None = None  # (t_us sent, left pwm, right pwm)
+        self.last_pwm = (cfg.pwm_trim, cfg.pwm_trim)
+
+    def start(self) -> None:
+        self.gcs_sysid = self.link.gcs_sysid()
+        t = self.link.get_param("RC_OVERRIDE_TIME")
+        if t is not None and t == 0:
+            raise OutputError("rc_override: RC_OVERRIDE_TIME = 0 disables RC overrides on the autopilot")
+        steer = self.link.get_param("PILOT_STEER_TYPE")
+        if steer is not None and int(steer) != 1:
+            raise OutputError(f"rc_override: PILOT_STEER_TYPE is {int(steer)}, needs 1 (two paddles)")
+        self.link.set_message_interval("SERVO_OUTPUT_RAW", max(self.link.cfg.servo_hz, 5.0))
+
+    def pwm(self, cmd: float) -> int:
+        c = self.cfg
+        cmd = min(1.0, max(-1.0, float(cmd)))
+        return int(round(c.pwm_trim + cmd * ((c.pwm_max - c.pwm_trim) if cmd >= 0 else (c.pwm_trim - c.pwm_min))))
+
+    def _override(self, left: int, right: int) -> None:
+        if self.gcs_sysid is None:
+            raise OutputError("rc_override: start() first")
+        ch = [UINT16_MAX] * 8
+        ch[self.cfg.left_channel - 1], ch[self.cfg.right_channel - 1] = left, right
+        m = self.link.mav
+        own = m.srcSystem
+        m.srcSystem = self.gcs_sysid  # Rover takes overrides from its GCS id only
+        try:
+            m.rc_channels_override_send(self.link.target_system, self.link.target_component, *ch)
+        finally:
+            m.srcSystem = own
+        self.sent += 1
+
+    def send(self, sp: Setpoint) -> None:
+        if sp.command is None:
+            raise ValueError("rc_override needs Setpoint.command")
+        left, right = self.pwm(sp.command.left), self.pwm(sp.command.right)
+        self._override(left, right)
+        self.last_pwm = (left, right)
+        tol = self.cfg.confirm_tolerance_us
+        if not self.confirmed and self._probe is None and max(abs(left - self.cfg.pwm_trim),
+                                                              abs(right - self.cfg.pwm_trim)) > 2 * tol:
+            self._probe = (self.link.clock(), left, right)
+        self.check()
+
+    def check(self) -> None:
+        if self.confirmed or self._probe is None:
+            return
+        t0, left, right = self._probe
+        got = self.link.last.get("SERVO_OUTPUT_RAW")
+        tol = self.cfg.confirm_tolerance_us
+        s = None
+        if got is not None:
+            s = [getattr(got[1], f"servo{i}_raw") for i in (self.cfg.left_channel, self.cfg.right_channel)]
+            if got[0] > t0 and abs(s[0] - left) <= tol and abs(s[1] - right) <= tol:
+                self.confirmed = True
+                return
+        if self.link.clock() - t0 > self.cfg.confirm_timeout_s * 1e6:
+            seen = "no SERVO_OUTPUT_RAW" if s is None else f"last servos {s[0]}/{s[1]}"
+            raise OutputError(f"rc_override: SERVO_OUTPUT_RAW did not follow the first override ({left}/{right} "
+                              f"µs; {seen}). Check MAV_GCS_SYSID={self.gcs_sysid}, mode MANUAL, armed, "
+                              "PILOT_STEER_TYPE=1, SERVO1/3_FUNCTION 73/74")
+
+    def neutral(self) -> None:
+        self._override(self.cfg.pwm_trim, self.cfg.pwm_trim)
+
+    def release(self) -> None:
+        self._override(0, 0)
+
+
+class GuidedVelocityOutput(Output):
+    mode, required_mode = "guided_velocity", "GUIDED"
+
+    def __init__(self, link: MavlinkLink, cfg: OutputConfig):
+        super().__init__(link, cfg)
+        self.wp_speed = float("nan")
+
+    def start(self) -> None:
+        self.wp_speed = self._wp_speed()
+
+    def velocity(self, v_r: tuple[float, float]) -> tuple[float, float]:
+        vn, ve = float(v_r[0]), float(v_r[1])
+        s = math.hypot(vn, ve)
+        if s > self.wp_speed:
+            vn, ve = vn * self.wp_speed / s, ve * self.wp_speed / s
+        return vn, ve
+
+    def _target(self, vn: float, ve: float) -> None:
+        self.link.mav.set_position_target_local_ned_send(
+            self.link.time_boot_ms, self.link.target_system, self.link.target_component, mav.MAV_FRAME_LOCAL_NED,
+            TYPE_MASK_VELOCITY, 0.0, 0.0, 0.0, vn, ve, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+        self.sent += 1
+
+    def send(self, sp: Setpoint) -> None:
+        if sp.v_r is None:
+            raise ValueError("guided_velocity needs Setpoint.v_r")
+        self._target(*self.velocity(sp.v_r))
+
+    def neutral(self, hold: bool = True) -> None:
+        self._target(0.0, 0.0)
+        if hold:  # fire and forget: a failsafe does not wait for the ack
+            self.link.mav.command_long_send(self.link.target_system, self.link.target_component,
+                                            mav.MAV_CMD_DO_SET_MODE, 0, mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
+                                            4, 0, 0, 0, 0, 0)
+
+
+class AttitudeTargetOutput(Output):
+    mode, required_mode = "attitude_target", "GUIDED"
+
+    def __init__(self, link: MavlinkLink, cfg: OutputConfig):
+        super().__init__(link, cfg)
+        self.wp_speed = float("nan")
+
+    def start(self) -> None:
+        self.wp_speed = self._wp_speed()
+
+    def thrust_rate(self, sp: Setpoint) -> tuple[float, float]:
+        if not (math.isfinite(sp.u_c) and math.isfinite(sp.psi_c) and math.isfinite(sp.psi)):
+            raise ValueError("attitude_target needs Setpoint.u_c, psi_c and psi")
+        thrust = min(1.0, max(-1.0, sp.u_c / self.wp_speed))
+        rate = sp.psi_c_dot + self.cfg.yaw_gain * float(wrap_angle(sp.psi_c - sp.psi))
+        rate = min(self.cfg.max_yaw_rate_rps, max(-self.cfg.max_yaw_rate_rps, rate))
+        return thrust, rate
+
+    def _target(self, thrust: float, rate: float) -> None:
+        self.link.mav.set_attitude_target_send(
+            self.link.time_boot_ms, self.link.target_system, self.link.target_component,
+            TYPE_MASK_YAWRATE_THRUST, [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, rate, thrust)
+        self.sent += 1
+
+    def send(self, sp: Setpoint) -> None:
+        self._target(*self.thrust_rate(sp))
+
+    def neutral(self) -> None:
+        self._target(0.0, 0.0)
+
+
+def make_output(link: MavlinkLink, cfg: OutputConfig) -> Output:
+    cls = {"rc_override": RcOverrideOutput, "guided_velocity": GuidedVelocityOutput,
+           "attitude_target": AttitudeTargetOutput}[cfg.mode]
+    return cls(link, cfg)
