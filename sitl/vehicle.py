@@ -296,6 +296,7 @@ class VehicleServer:
         self._next_print = 0.0
         self._out = out or (lambda s: print(s, flush=True))
         self._stop = False
+        self.lagging = 0  # times the loop fell > 0.5 s behind the wall clock
         self.boot_wall = time.monotonic()
         self.counts: dict[str, int] = {}
         for mid in STREAMED:
@@ -357,7 +358,11 @@ class VehicleServer:
                 self.poll()
                 time.sleep(min(due - now, 0.002))
                 continue
-            if now - due > 0.5:  # fell behind (machine busy): drop the lost wall time
+            if now - due > 0.5:  # fell behind (machine busy or speedup too high): drop the lost wall time
+                if not self.lagging:
+                    print(f"sitl vehicle: cannot keep up with speedup {self.speedup:g} at t = {self.t:.1f} s; "
+                          "running slower", file=sys.stderr, flush=True)
+                self.lagging += 1
                 wall0, n0 = now, n
             self.step()
             n += 1

@@ -274,7 +274,7 @@ class RoverAutopilot:
         if t - self.guided_t > GUIDED_TIMEOUT_S:
             if not self.guided_timed_out:
                 self.guided_timed_out = True
-                self.texts.append((6, GUIDED_TIMEOUT_TEXT))
+                self.texts.append((4, GUIDED_TIMEOUT_TEXT))  # MAV_SEVERITY_WARNING, as Rover sends it
             return (0.0, 0.0)
         a, b = self.guided_target
         if self.guided_kind == "velocity":

@@ -81,7 +81,7 @@ def test_guided_timeout_says_so_once():
     assert left > right  # target east of a north-facing boat: turn to starboard
     assert ap.step(3.1, vm.VehicleTruth()) == (0.0, 0.0)
     ap.step(3.2, vm.VehicleTruth())
-    assert ap.texts == [(6, vm.GUIDED_TIMEOUT_TEXT)]
+    assert ap.texts == [(mav.MAV_SEVERITY_WARNING, vm.GUIDED_TIMEOUT_TEXT)]
 
 
 def _server(**kw) -> VehicleServer:
@@ -280,7 +280,7 @@ def test_guided_velocity_turns_then_times_out(client_factory):
         assert abs(g.hdg / 100.0 - 90.0) < 15.0
         assert g.vy > 80  # cm/s east
         txt = c.recv("STATUSTEXT", 4, lambda m: "target not received" in m.text)
-        assert txt is not None and txt.text == vm.GUIDED_TIMEOUT_TEXT
+        assert txt is not None and txt.text == vm.GUIDED_TIMEOUT_TEXT and txt.severity == mav.MAV_SEVERITY_WARNING
         time.sleep(1.0)
         g = c.fresh("GLOBAL_POSITION_INT", 2)
         assert math.hypot(g.vx, g.vy) < 60
