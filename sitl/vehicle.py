@@ -787,6 +787,8 @@ def add_arguments(ap) -> None:
     ap.add_argument("--duration", type=float, default=None, help="stop after this many simulated seconds")
     ap.add_argument("--legacy-firmware", action="store_true",
                     help="behave like Rover <= 4.6 without SET_MESSAGE_INTERVAL: SYSID_MYGCS, REQUEST_DATA_STREAM only")
+    ap.add_argument("--rc", action="append", metavar="CH=PWM",
+                    help="simulated RC receiver: channel CH reads PWM µs (e.g. an operator switch), repeatable")
     ap.add_argument("--print-state", type=float, default=0.0, metavar="SECONDS",
                     help="print the true state as a JSON line every SECONDS of simulated time")
 
@@ -800,6 +802,10 @@ def run_vehicle(args) -> int:
     server = VehicleServer(world, args.out or ["udpout:127.0.0.1:14550", "udpout:127.0.0.1:14551"],
                            speedup=args.speedup, dt=args.dt, legacy=args.legacy_firmware,
                            ais_udp=[addr(s) for s in (args.ais_udp or [])], print_state_s=args.print_state)
+
+    for spec in args.rc or []:
+        ch, _, pwm = spec.partition("=")
+        server.ap.radio[int(ch)] = int(pwm)
 
     def on_signal(signum, frame):
         server.stop()

@@ -129,6 +129,7 @@ class RoverAutopilot:
     armed: bool = False
     # state
     overrides: dict[int, int] = field(default_factory=dict)  # channel (1-based) -> pwm
+    radio: dict[int, int] = field(default_factory=dict)  # simulated RC receiver: channel -> pwm (else trim)
     override_t: float = -math.inf
     guided_kind: str | None = None  # "velocity" | "attitude"
     guided_target: tuple[float, float] = (0.0, 0.0)  # (vn, ve) or (yaw_rate, thrust)
@@ -224,9 +225,11 @@ class RoverAutopilot:
         return True
 
     def rc_in(self, ch: int, t: float) -> int:
-        """Effective RC input: the override while it lasts, else the trim (no radio attached)."""
+        """Effective RC input: the override while it lasts, else the simulated radio, else the trim."""
         if self.overrides_active(t) and ch in self.overrides:
             return self.overrides[ch]
+        if ch in self.radio:
+            return self.radio[ch]
         return int(self.params.get(f"RC{ch}_TRIM", 1500.0))
 
     def _rc_cmd(self, ch: int, t: float) -> float:

@@ -55,6 +55,9 @@ def test_override_rules_sysid_release_and_expiry():
     assert ap.step(3.9, s)[0] > 0
     assert ap.step(4.1, s) == (0.0, 0.0)
     assert ap.servo_pwm() == (1500, 1500)
+    # a simulated radio channel reads its value when not overridden
+    ap.radio[7] = 1900
+    assert ap.rc_in(7, 5.0) == 1900 and ap.rc_in(6, 5.0) == 1500
     # RC_OVERRIDE_TIME = 0 disables overrides
     ap.params["RC_OVERRIDE_TIME"] = 0
     assert not ap.rc_override(255, chans, 5.0)
@@ -230,7 +233,7 @@ def test_heartbeat_rates_and_params(client_factory):
 
 @pytest.mark.interop
 def test_rc_override_moves_boat_only_from_gcs_sysid_and_expires(client_factory):
-    with VehicleProcess("--duration", "60", "--speedup", "2", n_out=2) as v:
+    with VehicleProcess("--duration", "60", "--speedup", "2", "--rc", "7=1900", n_out=2) as v:
         c = client_factory(v.url(0))
         other = client_factory(v.url(1), sysid=200)  # a second GCS on its own endpoint
         assert c.heartbeat() is not None and other.heartbeat() is not None
@@ -261,7 +264,7 @@ def test_rc_override_moves_boat_only_from_gcs_sysid_and_expires(client_factory):
         assert s is not None
         assert 1.0 < (time.monotonic() - t_stop) * 2 < 4.5
         rc = c.fresh("RC_CHANNELS", 3)
-        assert rc.chan1_raw == 1500 and rc.chan3_raw == 1500
+        assert rc.chan1_raw == 1500 and rc.chan3_raw == 1500 and rc.chan7_raw == 1900
 
 
 @pytest.mark.interop
