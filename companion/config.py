@@ -135,6 +135,14 @@ class DifferentiatorConfig:
     eps_x: float = _p("s", 0.0, lo_open=True)
     eps_y: float = _p("s", 0.0, lo_open=True)
     max_substep_s: float = _p("s", 0.0, lo_open=True)  # sub-step when the loop is slower
+    # Controller: feed held samples extrapolated with their measured rate (x + vn·age, ψ + r·age) instead
+    # of a staircase, which biases x3 through the fractional powers (core/control.py, held_inputs).
+    predict_held: bool = field(default=True)
+    # Feedback accelerations from one differentiation of the measured rates (ẍ, ÿ from vn, ve; ψ̈ from r)
+    # instead of two of position/heading (the paper's route, noisier by about 1/ε per derivative).
+    accel_from_rates: bool = field(default=True)
+    eps_v: float = _p("s", 0.0, lo_open=True, default=0.1)  # epsilon of the vn, ve channels
+    eps_r: float = _p("s", 0.0, lo_open=True, default=0.1)  # epsilon of the yaw-rate channel
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -1,0 +1,205 @@
+"""One control tick: reference shaping -> differentiators -> SPAE (Eqs 23-31) -> allocation.
+
+``Controller.step(t_us, own, u_c, psi_c)`` is called by the pipeline every control tick. It holds
+
+- a ``RefShaper`` limiting (u_c, ψ_c) to the boat profile;
+- one vectorised differentiator with channels [ψ_c, u_c | ψ, x, y | vn, ve, r]: the shaped references
+  (giving ψ̇_c, ψ̈_c, u̇_c), the measurements, and the measured rates;
+- the SPAE laws and estimates, and the allocation (d̂ frozen on the axis that saturated).
+
+Measurements (DESIGN §4): direct ones are preferred where they exist —
+u = [cos ψ, sin ψ]·[vn, ve]; r = OwnState.r when not NaN (else the ψ channel's x2);
+u̇ = [cos ψ, sin ψ]·[ẍ, ÿ] + r(−sin ψ·vn + cos ψ·ve). With ``DifferentiatorConfig.accel_from_rates``
+(default) ẍ, ÿ are the x2 of the vn, ve channels and ψ̈ the x2 of the r channel — one differentiation
+of a measured rate. The paper's route (false) takes them as x3 of x, y, ψ: with 10 Hz GNSS at 2 cm noise
+its ẍ noise (~4 m/s²) drives the estimates into saturation. Position/velocity samples are held until
+``OwnState.pos_t_us`` changes, attitude until ``att_t_us`` changes (None = every tick is new); held x, y, ψ
+are moved on by their measured vn, ve, r (``predict_held``) because a held staircase *biases* x3.
+The period is taken from consecutive ``t_us``; the first tick uses ``ControlConfig.dt_s`` and starts every
+filter at the boat's present state. u is over ground as measured: d̂ absorbs a current.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from companion.config import BoatProfile, MethodConfig
+from companion.core.allocation import Allocation, allocate
+from companion.core.differentiator import Differentiator
+from companion.core.spae import SPAE, RefShaper, _wrap
+from companion.core.types import OwnState, ThrusterCommand
+
+US = 1_000_000
+
+
+@dataclass(frozen=True, slots=True)
+class ControlOutput:
+    """What one control tick commanded, and the signals behind it."""
+
+    command: ThrusterCommand
+    tau_surge: float  # N, demanded by SPAE (Eq 28)
+    tau_yaw: float  # N m, demanded by SPAE (Eq 29)
+    saturated: bool  # allocation saturated (estimates frozen on the saturated axis)
+    e_u: float  # m/s, u − u_c (shaped)
+    e_psi: float  # rad, wrap(ψ − ψ_c) (shaped)
+    u_c: float = 0.0  # shaped surge reference, m/s
+    psi_c: float = 0.0  # shaped heading reference, rad
+    u: float = 0.0  # measured surge, m/s
+    r: float = 0.0  # yaw rate used, rad/s
+    u_dot: float = 0.0  # feedback surge acceleration, m/s^2
+    psi_ddot: float = 0.0  # feedback yaw acceleration, rad/s^2
+    d_u_hat: float = 0.0  # N, estimate after this tick (serves the next)
+    d_psi_hat: float = 0.0  # N m
+    allocation: Allocation | None = None
+
+
+class Controller:
+    """Differentiators + SPAE + allocation for one boat; ``step`` once per control tick."""
+
+    def __init__(self, method: MethodConfig, boat: BoatProfile):
+        self.method = method
+        self.boat = boat
+        dc = method.differentiator
+        self.dt_nominal = method.control.dt_s
+        self.shaper = RefShaper(boat.limits)
+        # one vectorised differentiator, channels [ψ_c, u_c | ψ, x, y | vn, ve, r]: shaped references,
+        # measurements, and measured rates (one differentiation to ẍ, ÿ, ṙ; DifferentiatorConfig.accel_from_rates)
+        eps = [dc.eps_psi_c, dc.eps_u_c, dc.eps_psi, dc.eps_x, dc.eps_y, dc.eps_v, dc.eps_v, dc.eps_r]
+        mask = [True, False, True, False, False, False, False, False]
+        self.diff = Differentiator(eps, dc, angle_mask=mask)
+        self.accel_from_rates = dc.accel_from_rates
+        sc = method.spae
+        self.spae = SPAE(sc, sc.mass_scale * boat.hull.m_u, sc.inertia_scale * boat.hull.i_z, self.dt_nominal)
+        self.last_t_us: int | None = None
+        self.last_output: ControlOutput | None = None
+        self._pos_key = None
+        self._att_key = None
+        self._pos = (0.0, 0.0, 0.0, 0.0)  # latched x, y, vn, ve
+        self._att = (0.0, float("nan"))  # latched psi, r
+        self._pos_t = 0  # µs, sample time of the latched position (tick time when unstamped)
+        self._att_t = 0
+        self.predict_held = method.differentiator.predict_held
+        self.ticks = 0
+
+    def reset(self) -> None:
+        """Forget all state; the next step starts afresh from the boat's state."""
+        self.__init__(self.method, self.boat)
+
+    def _latch(self, own: OwnState) -> None:
+        """Take a new sample only when its time stamp changed (slow sensors are held)."""
+        if own.pos_t_us is None or own.pos_t_us != self._pos_key:
+            if all(math.isfinite(q) for q in (own.x, own.y, own.vn, own.ve)):
+                self._pos = (own.x, own.y, own.vn, own.ve)
+                self._pos_t = own.t_us if own.pos_t_us is None else own.pos_t_us
+            self._pos_key = own.pos_t_us
+        if own.att_t_us is None or own.att_t_us != self._att_key:
+            if math.isfinite(own.psi):
+                self._att = (own.psi, own.r)
+                self._att_t = own.t_us if own.att_t_us is None else own.att_t_us
+            self._att_key = own.att_t_us
+
+    def held_inputs(self, t_us: int):
+        """Differentiator inputs [ψ, x, y] at tick time: the held samples, moved on by their measured rates.
+
+        A held sample is a staircase, and the differentiator's fractional powers turn a staircase into a
+        *bias* in x3 (the mean of |e|^α·sign e and of |e|^((2α+1)/3)·sign e cannot both vanish), which the
+        SPAE estimator integrates. With DifferentiatorConfig.predict_held the sample is extrapolated with its
+        own measured velocity (vn, ve) or yaw rate r, leaving jumps of order a·Δt²/2 plus noise.
+        """
+        x, y, vn, ve = self._pos
+        psi, r = self._att
+        if not self.predict_held:
+            return psi, x, y
+        tp = (t_us - self._pos_t) / US
+        ta = (t_us - self._att_t) / US
+        if math.isfinite(r):
+            psi = psi + r * ta
+        return psi, x + vn * tp, y + ve * tp
+
+    def held_rates(self, r: float):
+        """Differentiator inputs [vn, ve, r]: the held samples as they are (a staircase of a *rate* is biased
+        only while that rate ramps; predicting it with the differentiator's own x2 was tried and diverges)."""
+        _, _, vn, ve = self._pos
+        r_meas = self._att[1]
+        return vn, ve, (r_meas if math.isfinite(r_meas) else r)
+
+    def step(self, t_us: int, own: OwnState, u_c: float, psi_c: float) -> ControlOutput:
+        """One tick: (u_c, ψ_c) and the measurements -> thruster command (estimates updated after)."""
+        first = self.last_t_us is None
+        if first:
+            if not all(math.isfinite(q) for q in (own.psi, own.vn, own.ve, own.x, own.y)):
+                return self._neutral(t_us)
+            dt = self.dt_nominal
+        else:
+            dt = (t_us - self.last_t_us) / US
+            if dt <= 0.0:
+                return self.last_output if self.last_output is not None else self._neutral(t_us)
+        self.last_t_us = t_us
+        self._latch(own)
+        x, y, vn, ve = self._pos
+        psi, r_meas = self._att
+        c, s = math.cos(psi), math.sin(psi)
+        u = c * vn + s * ve
+
+        if first:
+            r0 = r_meas if math.isfinite(r_meas) else 0.0
+            self.shaper.reset(u, psi, r0)
+            self.diff.reset(
+                [psi, self.shaper.u, psi, x, y, vn, ve, r0], [self.shaper.psi_rate, 0.0, r0, vn, ve, 0.0, 0.0, 0.0]
+            )
+        if not (math.isfinite(u_c) and math.isfinite(psi_c)):
+            u_c, psi_c = self.shaper.u, self.shaper.psi  # hold the last reference
+        u_s, psi_s = self.shaper.step(u_c, psi_c, dt)
+        psi_h, x_h, y_h = self.held_inputs(t_us)
+        _, vn_h, ve_h = self.held_rates(0.0)
+        r_in = r_meas if math.isfinite(r_meas) else 0.0
+        _, d1, d2 = self.diff.update([psi_s, u_s, psi_h, x_h, y_h, vn_h, ve_h, r_in], dt)
+        psi_c_dot, u_c_dot = float(d1[0]), float(d1[1])
+        psi_c_ddot = float(d2[0])
+        r = r_meas if math.isfinite(r_meas) else float(d1[2])
+        if self.accel_from_rates:
+            xdd, ydd = float(d1[5]), float(d1[6])
+            psi_ddot = float(d1[7]) if math.isfinite(r_meas) else float(d2[2])
+        else:
+            xdd, ydd = float(d2[3]), float(d2[4])
+            psi_ddot = float(d2[2])
+        u_dot = c * xdd + s * ydd + r * (-s * vn + c * ve)
+
+        e_u = u - u_s
+        e_psi = _wrap(psi - psi_s)
+        e_psi_dot = r - psi_c_dot
+        self.spae.set_dt(dt)
+        tau_surge, tau_yaw = self.spae.command(e_u, u_c_dot, e_psi, e_psi_dot, psi_c_ddot)
+        alloc = allocate(tau_surge, tau_yaw, self.boat.thrusters)
+        # Eqs 30-31 after the command; frozen on the axis the allocation could not deliver
+        self.spae.update_estimates(
+            u_dot, psi_ddot, alloc.saturated, surge_saturated=alloc.surge_limited, yaw_saturated=alloc.yaw_limited
+        )
+        self.ticks += 1
+        out = ControlOutput(
+            command=ThrusterCommand(t_us, alloc.left, alloc.right, alloc.saturated),
+            tau_surge=tau_surge,
+            tau_yaw=tau_yaw,
+            saturated=alloc.saturated,
+            e_u=e_u,
+            e_psi=e_psi,
+            u_c=u_s,
+            psi_c=psi_s,
+            u=u,
+            r=r,
+            u_dot=u_dot,
+            psi_ddot=psi_ddot,
+            d_u_hat=self.spae.d_u_hat,
+            d_psi_hat=self.spae.d_psi_hat,
+            allocation=alloc,
+        )
+        self.last_output = out
+        return out
+
+    def _neutral(self, t_us: int) -> ControlOutput:
+        nan = float("nan")
+        return ControlOutput(ThrusterCommand.neutral(t_us), 0.0, 0.0, False, nan, nan)
+
+
+__all__ = ["Controller", "ControlOutput"]
