@@ -1,0 +1,300 @@
+"""Collision-free velocity selection, Eq 15 of Qu & Cai (2022): v_R = v_d + Δv_R, |Δv_R| minimal.
+
+The free set is the reachable set (speeds [0, u_max], courses within ±sector of the heading) minus the
+union of the open obstacle polygons. Its point nearest to v_d is v_d itself, the foot of v_d on a
+boundary piece, or a vertex of the arrangement, so the exact candidates are (DESIGN §4):
+
+- v_d;
+- v_d projected onto every obstacle edge (clamped to the segment, pushed ``EPS`` outside);
+- obstacle edges ∩ top-speed circle, obstacle edges ∩ sector edges;
+- v_d projected onto the reachable set's boundary (circle, sector edges) and its corners;
+- pairwise intersections of obstacle edges, only for edges nearer to v_d than the best free candidate
+  of the kinds above (a nearer intersection must lie on two such edges), at most ``MAX_PAIR_EDGES``
+  of the nearest edges (only crowded boxed-in scenes reach that bound).
+
+Candidates are checked nearest first, in chunks, against all obstacles that can be reached at all
+(an obstacle whose half-planes put it farther than u_max from the origin is pruned first). When no
+candidate is free, a ring of sampled reachable velocities is tried; if none is free either the
+selection is ``boxed_in`` and takes the candidate with the largest time to first contact with the
+reported target motion (closed form), ties to the one nearest v_d.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = ["Reachable", "Selection", "select_velocity", "time_to_collision", "EPS"]
+
+EPS = 1e-7  # m/s: candidates on an obstacle boundary are pushed this far outside it
+REACH_TOL = 1e-6  # m/s: tolerance on the reachable set's boundary
+ON_BOUNDARY = 1e-5  # m/s: v_r this close to an obstacle's boundary marks it active
+CHUNK = 64  # candidates checked per vectorised free test
+MAX_PAIR_EDGES = 256  # bound on edges entering the O(E²) pairwise intersections
+RING_SPEEDS = (1.0, 0.75, 0.5, 0.25)  # fractions of u_max sampled when no exact candidate is free
+RING_STEP = math.radians(5.0)
+TTC_NEVER = 1e9  # s: "no contact" in the boxed-in score
+
+
+@dataclass(frozen=True)
+class Reachable:
+    """Speeds [0, u_max] and courses within heading ± sector_half_width (≥ π: the whole disc)."""
+
+    u_max: float
+    heading: float
+    sector_half_width: float
+
+
+@dataclass(frozen=True)
+class Selection:
+    v_r: np.ndarray  # (2,) chosen velocity (north, east), m/s
+    active: np.ndarray  # (N,) bool: obstacle moved v_d (v_d inside it, or v_r on/inside its boundary)
+    boxed_in: bool  # no free reachable velocity: max time-to-collision chosen
+    candidates: int  # candidates generated
+    ttc: float  # s, first contact time of v_r with the reported targets (inf: none)
+
+
+def _cross(a, b):
+    return a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
+
+
+class _Region:
+    """The reachable set and its boundary pieces."""
+
+    def __init__(self, r: Reachable):
+        self.u = float(r.u_max)
+        self.s = float(r.sector_half_width)
+        self.full = self.s >= math.pi
+        h = float(r.heading)
+        self.d_left = np.array([math.cos(h - self.s), math.sin(h - self.s)])
+        self.d_right = np.array([math.cos(h + self.s), math.sin(h + self.s)])
+        self.heading = h
+
+    def contains(self, v):
+        """(M,) bool: rows of v inside the reachable set (with REACH_TOL)."""
+        sq = v[:, 0] * v[:, 0] + v[:, 1] * v[:, 1]
+        ok = sq <= (self.u + REACH_TOL) ** 2
+        if self.full:
+            return ok
+        in_l = _cross(self.d_left, v) >= -REACH_TOL  # not counter-clockwise of the left sector edge
+        in_r = _cross(v, self.d_right) >= -REACH_TOL
+        ang = (in_l & in_r) if self.s <= 0.5 * math.pi else (in_l | in_r)
+        return ok & (ang | (sq <= REACH_TOL * REACH_TOL))
+
+    def segments(self):
+        """Sector edges as segments (origin -> u_max along each edge): starts (S,2), vectors (S,2)."""
+        if self.full:
+            return np.zeros((0, 2)), np.zeros((0, 2))
+        return np.zeros((2, 2)), self.u * np.stack([self.d_left, self.d_right])
+
+    def boundary_points(self, v_d):
+        """v_d's projections on the region's boundary pieces, and the region's corners."""
+        pts = [np.zeros(2)]
+        nd = math.hypot(v_d[0], v_d[1])
+        if nd > 1e-12:
+            pts.append(v_d * (self.u / nd))
+        else:
+            pts.append(self.u * np.array([math.cos(self.heading), math.sin(self.heading)]))
+        if not self.full:
+            for d in (self.d_left, self.d_right):
+                pts.append(self.u * d)
+                pts.append(d * min(max(float(v_d @ d), 0.0), self.u))
+        return np.array(pts)
+
+
+def _violation(v, normals, offsets):
+    """(M, n): max over edges of n·v − c (≥ 0: v outside that obstacle)."""
+    m = v.shape[0]
+    n, k = offsets.shape
+    if n == 0:
+        return np.zeros((m, 0))
+    viol = v @ normals.reshape(n * k, 2).T - offsets.reshape(n * k)
+    return viol.reshape(m, n, k).max(axis=2)
+
+
+def _first_free(cands, normals, offsets, candidate_filter):
+    """Index of the first free candidate of ``cands`` (sorted nearest first), or -1."""
+    for i in range(0, cands.shape[0], CHUNK):
+        c = cands[i : i + CHUNK]
+        free = np.all(_violation(c, normals, offsets) >= 0.0, axis=1)
+        if candidate_filter is not None and free.any():
+            idx = np.flatnonzero(free)
+            free[idx] = np.asarray(candidate_filter(c[idx]), dtype=bool).reshape(-1)
+        if free.any():
+            return i + int(np.argmax(free))
+    return -1
+
+
+def _sorted_by_distance(cands, v_d, region, limit=np.inf):
+    """Reachable rows of cands nearer to v_d than ``limit``, nearest first."""
+    cands = cands[np.all(np.isfinite(cands), axis=1)]
+    d2 = np.sum((cands - v_d) ** 2, axis=1)
+    keep = (d2 < limit * limit) & region.contains(cands)
+    cands, d2 = cands[keep], d2[keep]
+    order = np.argsort(d2, kind="stable")
+    return cands[order]
+
+
+def _segment_circle(a, e, nrm, radius):
+    """Points where segments a + t e (t ∈ [0, 1]) cross the circle |v| = radius, pushed outside."""
+    qa = np.sum(e * e, axis=1)
+    qb = 2.0 * np.sum(a * e, axis=1)
+    qc = np.sum(a * a, axis=1) - radius * radius
+    disc = qb * qb - 4.0 * qa * qc
+    ok = disc >= 0.0
+    sq = np.sqrt(np.where(ok, disc, 0.0))
+    out = []
+    for sign in (-1.0, 1.0):
+        t = (-qb + sign * sq) / (2.0 * qa)
+        good = ok & (t >= 0.0) & (t <= 1.0)
+        out.append(np.where(good[:, None], a + t[:, None] * e + EPS * nrm, np.nan))
+    return np.concatenate(out)
+
+
+def _segment_pairs(a1, e1, n1, a2, e2, n2):
+    """Intersections of every segment of set 1 with every segment of set 2, pushed outside both."""
+    denom = _cross(e1[:, None], e2[None])  # (E1, E2)
+    ok = np.abs(denom) > 1e-15
+    inv = np.where(ok, 1.0 / np.where(ok, denom, 1.0), 0.0)
+    d = a2[None] - a1[:, None]  # (E1, E2, 2)
+    t = _cross(d, e2[None]) * inv
+    s = _cross(d, e1[:, None]) * inv
+    ok &= (t >= 0.0) & (t <= 1.0) & (s >= 0.0) & (s <= 1.0)
+    if not ok.any():
+        return np.zeros((0, 2))
+    i, j = np.nonzero(ok)
+    push = n1[i] + n2[j]
+    pn = np.hypot(push[:, 0], push[:, 1])
+    push = push / np.where(pn > 0.0, pn, 1.0)[:, None]
+    return a1[i] + t[i, j][:, None] * e1[i] + EPS * push
+
+
+def time_to_collision(v, p_rel, v_o, radius):
+    """(M, N) first t ≥ 0 with |p_rel − (v − v_o) t| = R; 0 when already within R and closing."""
+    w = v[:, None, :] - v_o[None]  # (M, N, 2) relative velocity v_A|B
+    pw = np.sum(w * p_rel[None], axis=2)
+    ww = np.sum(w * w, axis=2)
+    pp = np.sum(p_rel * p_rel, axis=1)[None]
+    c = pp - radius[None] ** 2
+    disc = pw * pw - ww * c
+    hit = (disc >= 0.0) & (pw > 0.0) & (ww > 0.0)
+    t = (pw - np.sqrt(np.where(hit, disc, 0.0))) / np.where(ww > 0.0, ww, 1.0)
+    t = np.where(hit, np.maximum(t, 0.0), TTC_NEVER)
+    return np.where((c <= 0.0) & (pw > 0.0), 0.0, t)
+
+
+def _ring(region: _Region, v_d):
+    if region.full:
+        ang = region.heading + np.arange(0.0, 2.0 * math.pi, RING_STEP)
+    else:
+        k = max(2, int(math.ceil(2.0 * region.s / RING_STEP)) + 1)
+        ang = region.heading + np.linspace(-region.s, region.s, k)
+    speeds = np.array(RING_SPEEDS + (min(math.hypot(v_d[0], v_d[1]), 1.0 * region.u) / max(region.u, 1e-12),))
+    r = region.u * speeds[:, None]
+    return np.stack([r * np.cos(ang), r * np.sin(ang)], axis=-1).reshape(-1, 2)
+
+
+def select_velocity(
+    v_d, obstacles, reachable: Reachable, candidate_filter: Callable[[np.ndarray], np.ndarray] | None = None
+) -> Selection:
+    """Eq 15: the free, reachable velocity nearest to v_d (v_d itself when it is free and reachable)."""
+    v_d = np.asarray(v_d, dtype=float).reshape(2)
+    region = _Region(reachable)
+    n_all = obstacles.n
+    # prune: the max half-plane distance of the origin is a lower bound on its distance to the polygon
+    reach = np.max(-obstacles.offsets, axis=1, initial=-np.inf) <= region.u + REACH_TOL
+    idx = np.flatnonzero(reach)
+    normals, offsets = obstacles.normals[idx], obstacles.offsets[idx]
+    n_cand = 1
+
+    def done(v_r, boxed=False, ttc=None):
+        v_r = np.asarray(v_r, dtype=float)
+        sp = math.hypot(v_r[0], v_r[1])
+        if sp > region.u > 0.0:
+            v_r = v_r * (region.u / sp)
+        active = np.zeros(n_all, dtype=bool)
+        if idx.size:
+            vv = _violation(np.stack([v_d, v_r]), normals, offsets)
+            active[idx] = (vv[0] < 0.0) | (vv[1] < ON_BOUNDARY)
+        if ttc is None:
+            ttc = (
+                float(time_to_collision(v_r[None], obstacles.p_rel, obstacles.v_o, obstacles.radius_sum).min())
+                if n_all
+                else math.inf
+            )
+        ttc = math.inf if ttc >= TTC_NEVER else ttc
+        return Selection(v_r=v_r, active=active, boxed_in=boxed, candidates=n_cand, ttc=ttc)
+
+    vd_ok = bool(region.contains(v_d[None])[0])
+    if vd_ok and _first_free(v_d[None], normals, offsets, candidate_filter) == 0:
+        return done(v_d.copy())
+
+    # ---- cheap exact candidates: projections, circle and sector crossings, reachable boundary
+    verts = obstacles.vertices[idx].reshape(-1, 2)
+    ev = (np.roll(obstacles.vertices[idx], -1, axis=1) - obstacles.vertices[idx]).reshape(-1, 2)
+    en = normals.reshape(-1, 2)
+    good = np.isfinite(offsets.reshape(-1))
+    a, e, nrm = verts[good], ev[good], en[good]
+    # drop edges that lie wholly outside the reachable disc
+    ee = np.sum(e * e, axis=1)
+    t0 = np.clip(-np.sum(a * e, axis=1) / ee, 0.0, 1.0)
+    near0 = a + t0[:, None] * e
+    inreach = np.sum(near0 * near0, axis=1) <= (region.u + REACH_TOL) ** 2
+    a, e, nrm, ee = a[inreach], e[inreach], nrm[inreach], ee[inreach]
+    t = np.clip(np.sum((v_d - a) * e, axis=1) / ee, 0.0, 1.0)
+    foot = a + t[:, None] * e
+    edge_dist = np.hypot(foot[:, 0] - v_d[0], foot[:, 1] - v_d[1])
+    sa, se = region.segments()
+    parts = [
+        v_d[None],
+        foot + EPS * nrm,
+        _segment_circle(a, e, nrm, region.u),
+        region.boundary_points(v_d),
+    ]
+    if sa.shape[0] and a.shape[0]:
+        parts.append(_segment_pairs(a, e, nrm, sa, se, np.zeros_like(se)))
+    cheap = np.concatenate(parts)
+    n_cand = cheap.shape[0]
+    cheap = _sorted_by_distance(cheap, v_d, region)
+    k = _first_free(cheap, normals, offsets, candidate_filter)
+    best = cheap[k] if k >= 0 else None
+    d_best = math.hypot(*(best - v_d)) if best is not None else math.inf
+
+    # ---- pairwise edge intersections, only among edges nearer than the best so far
+    near = np.flatnonzero(edge_dist < d_best)
+    if near.size > MAX_PAIR_EDGES:
+        near = near[np.argsort(edge_dist[near], kind="stable")[:MAX_PAIR_EDGES]]
+    if near.size >= 2:
+        pa, pe, pn = a[near], e[near], nrm[near]
+        pts = _segment_pairs(pa, pe, pn, pa, pe, pn)
+        n_cand += pts.shape[0]
+        pts = _sorted_by_distance(pts, v_d, region, d_best)
+        k = _first_free(pts, normals, offsets, candidate_filter)
+        if k >= 0:
+            best = pts[k]
+    if best is not None:
+        return done(best)
+
+    # ---- no exact candidate is free: sampled ring, then max time-to-collision (boxed in)
+    ring = _ring(region, v_d)
+    n_cand += ring.shape[0]
+    ring_sorted = _sorted_by_distance(ring, v_d, region)
+    k = _first_free(ring_sorted, normals, offsets, candidate_filter)
+    if k >= 0:
+        return done(ring_sorted[k])
+    pool = np.concatenate([ring_sorted, cheap[:MAX_PAIR_EDGES]])
+    if candidate_filter is not None and pool.shape[0]:
+        passing = np.asarray(candidate_filter(pool), dtype=bool).reshape(-1)
+        if passing.any():  # obey the caller's filter where it leaves anything; safety first otherwise
+            pool = pool[passing]
+    if pool.shape[0] == 0:
+        pool = np.zeros((1, 2))
+    ttc = time_to_collision(pool, obstacles.p_rel, obstacles.v_o, obstacles.radius_sum).min(axis=1, initial=TTC_NEVER)
+    dist = np.hypot(pool[:, 0] - v_d[0], pool[:, 1] - v_d[1])
+    score = np.round(ttc, 6)
+    pick = np.lexsort((dist, -score))[0]
+    return done(pool[pick], boxed=True, ttc=float(ttc[pick]))
+

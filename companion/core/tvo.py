@@ -1,0 +1,301 @@
+"""Truncated velocity obstacles, Eqs 9-14 of Qu & Cai (2022), and the avoidance step (Eq 15).
+
+All targets at once: every target j gives one convex polygon in own-velocity space (padded arrays of a
+fixed vertex count), built without a Python loop over targets.
+
+TVO (Eqs 9-11), in relative-velocity space v_A|B: the cone with apex at the origin tangent to the disc
+H(p_rel, R) (R = r_R + r_o + margin, passed in as ``radius_sum``), truncated at κ by the CHORD between
+the tangent points of the scaled disc H(p_rel/κ, R/κ) (Fig 3a), and closed by a far cap of radius
+≥ U_max + |V_B|max (DESIGN §4: a 10 m/s ship meets a 3 m/s USV at 13-19 m/s relative). The chord
+leaves out the cap between chord and arc: a velocity there touches the disc no earlier than
+κ·D/(D + R) (≥ κ/2) and at t = κ penetrates it by at most κ·sagitta = R(1 − R/D).
+
+Overlapping discs (|p_rel| ≤ R, already closer than R): the obstacle is the half-disc of relative
+velocities with a positive closing component, {w : w·p̂ > 0, |w| < cap}: every velocity that does not
+reduce the range is allowed. It is the limit of the cone as D → R (λ → π/2, the chord shrinks to the
+apex), so the obstacle changes continuously as the discs meet. At D = 0, p̂ := north.
+
+Expansion (Eqs 12-14): V_B = {r∠θ : r ∈ [k1|v_o|, k1|v_o| + Δv_o], θ ∈ [φ_o, φ_o + Δφ]} (clockwise =
+increasing course). Its containing convex polygon has the outer arc vertices at r_out/cos(δ/2) (step
+δ ≤ arc_step) and the inner ones at the inner arc's ends (the inner chord). The obstacle is
+(TVO ⊕ V_B), computed exactly as the Minkowski sum of two convex polygons by merging edges sorted by
+angle (batched argsort).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from companion.config import MethodConfig, TVOConfig
+
+from .risk import Risk, assess, d1_d2
+from .selection import Reachable, Selection, select_velocity
+
+__all__ = [
+    "Obstacles",
+    "AvoidanceResult",
+    "tvo_polygons",
+    "magnitude_expansion",
+    "velocity_range",
+    "direction_expansion",
+    "vb_polygons",
+    "minkowski_sum",
+    "half_planes",
+    "expanded_obstacles",
+    "avoid",
+    "Reachable",
+    "Selection",
+    "select_velocity",
+    "MODES",
+]
+
+MODES = ("tvo", "vo", "vo-colregs")
+CAP_SEGMENTS = 4  # far cap of the TVO polygon: 4 edges over the cone's opening 2λ < π
+CAP_FACTOR = 1.25  # cap radius = CAP_FACTOR·(U_max + |V_B|max) (strictly beyond reachable |v_A|B|)
+_EDGE_EPS = 1e-12  # edges shorter than this (m/s) carry no half-plane
+_TINY_RANGE = 1e-9  # m: centres closer than this coincide (p̂ := north)
+
+
+@dataclass(frozen=True)
+class Obstacles:
+    """Expanded obstacles in own-velocity space: N convex CCW polygons of K vertices (padded).
+
+    ``normals``/``offsets`` are the edge half-planes: v is inside obstacle j iff
+    n_jk·v < c_jk for every k (degenerate edges have n = 0, c = +inf). ``tvo`` is the relative-velocity
+    TVO polygon, ``vb`` the V_B polygon (a single vertex v_o when not expanded).
+    """
+
+    vertices: np.ndarray  # (N, K, 2)
+    counts: np.ndarray  # (N,) int
+    normals: np.ndarray  # (N, K, 2)
+    offsets: np.ndarray  # (N, K)
+    tvo: np.ndarray  # (N, KT, 2)
+    vb: np.ndarray  # (N, KB, 2)
+    vb_mag: np.ndarray  # (N, 2) [inner, outer] V_B magnitude, m/s
+    delta_phi: np.ndarray  # (N,) Eq 14 direction expansion, rad
+    p_rel: np.ndarray  # (N, 2)
+    v_o: np.ndarray  # (N, 2)
+    radius_sum: np.ndarray  # (N,)
+    kappa: float
+
+    @property
+    def n(self) -> int:
+        return int(self.vertices.shape[0])
+
+    def inside(self, v) -> np.ndarray:
+        """(M, N) bool: velocity rows of ``v`` (M, 2) strictly inside each obstacle."""
+        v = np.asarray(v, dtype=float).reshape(-1, 2)
+        viol = np.einsum("md,nkd->mnk", v, self.normals) - self.offsets[None]
+        return viol.max(axis=2, initial=-np.inf) < 0.0
+
+
+@dataclass(frozen=True)
+class AvoidanceResult:
+    v_r: np.ndarray  # (2,) chosen collision-free velocity over ground (north, east), m/s
+    selection: Selection
+    risk: Risk
+    obstacles: Obstacles
+
+
+def _frame(p_rel):
+    """Unit p̂ along p_rel (north where p_rel = 0), its CCW normal, and |p_rel|."""
+    d = np.hypot(p_rel[:, 0], p_rel[:, 1])
+    safe = d > _TINY_RANGE
+    inv = np.where(safe, 1.0 / np.where(safe, d, 1.0), 0.0)
+    ux = np.where(safe, p_rel[:, 0] * inv, 1.0)
+    uy = p_rel[:, 1] * inv
+    return ux, uy, d
+
+
+def tvo_polygons(p_rel, radius_sum, kappa, cap):
+    """Eqs 9-11 with Fig 3a's chord: the truncated cone as a CCW polygon (N, 4 + CAP_SEGMENTS, 2).
+
+    Vertices: chord end T−/κ, far-cap vertices from angle −λ to +λ about p̂ at cap/cos(δ/2), chord
+    end T+/κ; λ = asin(R/D) the half cone angle, T± the tangent points at L = sqrt(D² − R²).
+    """
+    ux, uy, d = _frame(p_rel)
+    far = d > _TINY_RANGE
+    sin_l = np.where(far, np.minimum(radius_sum / np.where(far, d, 1.0), 1.0), 1.0)
+    cos_l = np.sqrt(np.maximum(1.0 - sin_l * sin_l, 0.0))
+    lam = np.arcsin(sin_l)
+    chord_r = np.sqrt(np.maximum(d * d - radius_sum * radius_sum, 0.0)) / kappa  # |T±|/κ
+    step = 2.0 * lam / CAP_SEGMENTS
+    cap_r = np.maximum(cap, 2.0 * chord_r) / np.cos(0.5 * step)
+    ang = -lam[:, None] + step[:, None] * np.arange(CAP_SEGMENTS + 1)  # (N, S+1) about p̂
+    radii = np.concatenate([chord_r[:, None], np.broadcast_to(cap_r[:, None], ang.shape), chord_r[:, None]], axis=1)
+    ca = np.concatenate([cos_l[:, None], np.cos(ang), cos_l[:, None]], axis=1)
+    sa = np.concatenate([-sin_l[:, None], np.sin(ang), sin_l[:, None]], axis=1)
+    # rotate (ca, sa) from the p̂ frame to NED: p̂ = (ux, uy), n̂ = (−uy, ux)
+    x = radii * (ca * ux[:, None] - sa * uy[:, None])
+    y = radii * (ca * uy[:, None] + sa * ux[:, None])
+    return np.stack([x, y], axis=-1)
+
+
+def magnitude_expansion(speed, mu, cfg: TVOConfig):
+    """Eq 12: Δv_o = Λ1 |v_o| (1 − exp(−ρ1 μ_comp))."""
+    return cfg.lambda1 * speed * (1.0 - np.exp(-cfg.rho1 * mu))
+
+
+def velocity_range(speed, mu, cfg: TVOConfig):
+    """Eq 13: |v'_o| ∈ [k1|v_o|, k1|v_o| + Δv_o], widened to contain |v_o| if include_reported_speed."""
+    lo = cfg.k1 * speed
+    hi = lo + magnitude_expansion(speed, mu, cfg)
+    if cfg.include_reported_speed:
+        lo = np.minimum(lo, speed)
+        hi = np.maximum(hi, speed)
+    return lo, hi
+
+
+def direction_expansion(mu, chi, v_rel_norm, cfg: TVOConfig):
+    """Eq 14: Δφ = Λ2 (|v_A|B| > c, |χ| ≤ b); 0 (|v_A|B| > c, |χ| > b); Λ2(1 + k2 μ) (|v_A|B| ≤ c).
+
+    Capped at π so that the V_B polygon stays convex.
+    """
+    fast = np.where(np.abs(chi) <= cfg.b, cfg.lambda2, 0.0)
+    dphi = np.where(v_rel_norm > cfg.c_mps, fast, cfg.lambda2 * (1.0 + cfg.k2 * mu))
+    return np.minimum(dphi, math.pi)
+
+
+def _arc_steps(cfg: TVOConfig) -> int:
+    """Fixed number of outer-arc steps so that δ = Δφ/M ≤ arc_step for the largest Eq 14 value."""
+    dphi_max = min(cfg.lambda2 * max(1.0, 1.0 + cfg.k2), math.pi)
+    return max(1, math.ceil(dphi_max / cfg.arc_step - 1e-9))
+
+
+def vb_polygons(v_o, lo, hi, dphi, steps):
+    """Convex CCW polygon (N, steps + 3, 2) containing the annular sector V_B (Eqs 13-14).
+
+    [lo∠φ, ρ∠φ, ρ∠(φ+δ), …, ρ∠(φ+Δφ), lo∠(φ+Δφ)] with ρ = hi/cos(δ/2), δ = Δφ/steps.
+    """
+    phi = np.arctan2(v_o[:, 1], v_o[:, 0])
+    delta = dphi / steps
+    rho = hi / np.cos(0.5 * delta)
+    ang = phi[:, None] + delta[:, None] * np.arange(steps + 1)
+    radii = np.concatenate([lo[:, None], np.broadcast_to(rho[:, None], ang.shape), lo[:, None]], axis=1)
+    ang = np.concatenate([phi[:, None], ang, (phi + dphi)[:, None]], axis=1)
+    return np.stack([radii * np.cos(ang), radii * np.sin(ang)], axis=-1)
+
+
+def _bottom(poly):
+    """Index per row of the lowest (min y, then min x) vertex: where a CCW edge walk starts at angle 0."""
+    y = poly[..., 1]
+    low = y <= y.min(axis=1, keepdims=True)
+    return np.argmin(np.where(low, poly[..., 0], np.inf), axis=1)
+
+
+def minkowski_sum(a, b):
+    """P ⊕ Q of convex CCW polygons, batched: (N, Ka, 2), (N, Kb, 2) -> (N, Ka + Kb, 2) CCW.
+
+    Start at the sum of the two lowest vertices and walk all edges of both sorted by angle in [0, 2π).
+    """
+    n = a.shape[0]
+    rows = np.arange(n)
+    start = a[rows, _bottom(a)] + b[rows, _bottom(b)]
+    edges = np.concatenate([np.roll(a, -1, axis=1) - a, np.roll(b, -1, axis=1) - b], axis=1)
+    ang = np.mod(np.arctan2(edges[..., 1], edges[..., 0]), 2.0 * math.pi)
+    order = np.argsort(ang, axis=1, kind="stable")
+    edges = np.take_along_axis(edges, order[..., None], axis=1)
+    out = np.empty_like(edges)
+    out[:, 0] = start
+    out[:, 1:] = start[:, None, :] + np.cumsum(edges[:, :-1], axis=1)
+    return out
+
+
+def half_planes(poly):
+    """Outward unit normals (N, K, 2) and offsets (N, K) of the edges of CCW polygons."""
+    e = np.roll(poly, -1, axis=1) - poly
+    length = np.hypot(e[..., 0], e[..., 1])
+    ok = length > _EDGE_EPS
+    inv = np.where(ok, 1.0 / np.where(ok, length, 1.0), 0.0)
+    normals = np.stack([e[..., 1] * inv, -e[..., 0] * inv], axis=-1)
+    offsets = np.where(ok, np.einsum("nkd,nkd->nk", normals, poly), np.inf)
+    return normals, offsets
+
+
+def expanded_obstacles(
+    p_rel, v_o, radius_sum, mu_comp, chi, v_rel_norm, cfg: TVOConfig, u_max, expand=True
+) -> Obstacles:
+    """Eqs 9-14: TVO_κ ⊕ V_B per target in own-velocity space (``expand=False``: TVO shifted by v_o)."""
+    p_rel = np.asarray(p_rel, dtype=float).reshape(-1, 2)
+    n = p_rel.shape[0]
+    v_o = np.asarray(v_o, dtype=float).reshape(n, 2)
+    radius_sum = np.broadcast_to(np.asarray(radius_sum, dtype=float), (n,))
+    speed = np.hypot(v_o[:, 0], v_o[:, 1])
+    kappa = float(cfg.kappa_s)
+    if expand:
+        mu = np.asarray(mu_comp, dtype=float).reshape(n)
+        lo, hi = velocity_range(speed, mu, cfg)
+        dphi = direction_expansion(mu, np.asarray(chi, dtype=float).reshape(n), np.asarray(v_rel_norm).reshape(n), cfg)
+        steps = _arc_steps(cfg)
+        vb = vb_polygons(v_o, lo, hi, dphi, steps)
+        vb_max = hi / np.cos(0.5 * dphi / steps)
+    else:
+        lo = hi = speed
+        dphi = np.zeros(n)
+        vb = v_o[:, None, :]
+        vb_max = speed
+    cap = CAP_FACTOR * (float(u_max) + vb_max) + radius_sum / kappa
+    tvo = tvo_polygons(p_rel, radius_sum, kappa, cap)
+    verts = minkowski_sum(tvo, vb) if expand else tvo + v_o[:, None, :]
+    normals, offsets = half_planes(verts)
+    return Obstacles(
+        vertices=verts,
+        counts=np.full(n, verts.shape[1], dtype=np.int64),
+        normals=normals,
+        offsets=offsets,
+        tvo=tvo,
+        vb=vb,
+        vb_mag=np.stack([np.broadcast_to(lo, (n,)), np.broadcast_to(hi, (n,))], axis=-1),
+        delta_phi=dphi,
+        p_rel=p_rel,
+        v_o=v_o,
+        radius_sum=np.array(radius_sum),
+        kappa=kappa,
+    )
+
+
+def _finite(name, x):
+    a = np.asarray(x, dtype=float)
+    if not np.all(np.isfinite(a)):
+        raise ValueError(f"avoid: {name} is not finite: {x!r}")
+    return a
+
+
+def avoid(
+    own_p, own_v, own_psi, r_own, tgt, v_d, method_cfg: MethodConfig, u_max, mode="tvo", candidate_filter=None
+) -> AvoidanceResult:
+    """One avoidance step for all targets: risk (Eqs 1-8) -> obstacles (Eqs 9-14) -> selection (Eq 15).
+
+    ``own_v`` is the current own velocity over ground (v_R in Eq 1's v_A|B = v_R − v_o), ``v_d`` the
+    guidance velocity. ``mode``: "tvo" (expanded obstacles, Eq 14 COLREGS preference), "vo" (plain
+    TVO shifted by v_o), "vo-colregs" (as "vo"; the caller passes the hard COLREGS ``candidate_filter``).
+    A filter given with another mode is applied too. Raises ValueError on NaN/inf input or a bad mode.
+    """
+    if mode not in MODES:
+        raise ValueError(f"avoid: mode {mode!r} is not one of {', '.join(MODES)}")
+    own_p = _finite("own_p", own_p).reshape(2)
+    own_v = _finite("own_v", own_v).reshape(2)
+    v_d = _finite("v_d", v_d).reshape(2)
+    own_psi = float(_finite("own_psi", own_psi))
+    r_own = float(_finite("r_own", r_own))
+    u_max = float(_finite("u_max", u_max))
+    if u_max < 0.0 or r_own < 0.0:
+        raise ValueError(f"avoid: u_max and r_own must be >= 0 (got {u_max}, {r_own})")
+    tp = _finite("targets.p", tgt.p).reshape(-1, 2)
+    tv = _finite("targets.v", tgt.v).reshape(-1, 2)
+    tr = _finite("targets.radius", tgt.radius).reshape(-1)
+    p_rel = tp - own_p
+    v_rel = own_v - tv
+    d1, d2 = d1_d2(r_own, tr, method_cfg.risk)
+    risk = assess(p_rel, v_rel, d1, d2, method_cfg.risk)
+    tcfg = method_cfg.tvo
+    radius_sum = r_own + tr + tcfg.margin_m
+    obstacles = expanded_obstacles(
+        p_rel, tv, radius_sum, risk.mu_comp, risk.chi, risk.v_rel_norm, tcfg, u_max, expand=(mode == "tvo")
+    )
+    reachable = Reachable(u_max=u_max, heading=own_psi, sector_half_width=tcfg.sector)
+    sel = select_velocity(v_d, obstacles, reachable, candidate_filter)
+    return AvoidanceResult(v_r=sel.v_r, selection=sel, risk=risk, obstacles=obstacles)
