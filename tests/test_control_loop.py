@@ -151,3 +151,23 @@ def test_direct_measurements_are_used_and_sign_of_commands():
     c2 = _ctl()
     out = c2.step(0, _own(0, vn=0.3, r=float("nan")), 0.3, 0.0)
     assert math.isfinite(out.r)
+
+
+def test_paper_route_through_positions_converges_on_perfect_sensors():
+    # accel_from_rates = false: u_dot from x3 of x, y, psi_ddot from x3 of psi (the paper's route) —
+    # fine with noise-free held samples (predict_held removes the staircase bias)
+    method = load_method("paper")
+    method = replace(method, differentiator=replace(method.differentiator, accel_from_rates=False))
+    prof = load_boat("paper_usv")
+    ctl = Controller(method, prof)
+    boat = SimBoat(prof)
+    sens = TinySensors(0, 0.0, 0.0, 0.0, 0.0)
+    errs = []
+    for i in range(3000):
+        t_us = i * DT_US
+        out = ctl.step(t_us, sens.observe(t_us, boat), 0.5, 0.3)
+        boat.step(out.command.left, out.command.right, 0.01, tau_env=(3.0, 1.0, 1.0))
+        if t_us >= 25_000_000:
+            errs.append((abs(boat.u - 0.5), abs(boat.psi - 0.3)))
+    e = np.max(errs, axis=0)
+    assert e[0] < 0.01 and e[1] < 0.005
