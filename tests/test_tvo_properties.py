@@ -119,8 +119,9 @@ def test_chosen_velocity_clears_every_target_velocity_in_vb(cfg_name, mode, tg_l
     assert sel.active.shape == (len(tg),)
     if sel.boxed_in:
         return
-    # reachable: within the course sector about the heading (or ~zero speed)
-    if math.hypot(*res.v_r) > 1e-6:
+    # reachable: within the course sector about the heading (the selection's tolerance is 1e-6 m/s in
+    # distance, so the course of a near-zero velocity is not checked)
+    if math.hypot(*res.v_r) > 1e-4:
         dev = (math.atan2(res.v_r[1], res.v_r[0]) - own_psi + math.pi) % (2 * math.pi) - math.pi
         assert abs(dev) <= cfg.tvo.sector + 1e-4
     check_oracle(res, np.random.default_rng(seed), expand=(mode == "tvo"))

@@ -56,6 +56,7 @@ MODES = ("tvo", "vo", "vo-colregs")
 CAP_SEGMENTS = 4  # far cap of the TVO polygon: 4 edges over the cone's opening 2λ < π
 CAP_FACTOR = 1.25  # cap radius = CAP_FACTOR·(U_max + |V_B|max) (strictly beyond reachable |v_A|B|)
 _EDGE_EPS = 1e-12  # edges shorter than this (m/s) carry no half-plane
+_REL_EDGE = 1e-7  # edges shorter than this fraction of the polygon's size carry no half-plane
 _TINY_RANGE = 1e-9  # m: centres closer than this coincide (p̂ := north)
 
 
@@ -124,6 +125,8 @@ def tvo_polygons(p_rel, radius_sum, kappa, cap):
     chord_r = np.sqrt(np.maximum(d * d - radius_sum * radius_sum, 0.0)) / kappa  # |T±|/κ
     step = 2.0 * lam / CAP_SEGMENTS
     cap_r = np.maximum(cap, 2.0 * chord_r) / np.cos(0.5 * step)
+    # a chord too short to have an accurate direction is dropped (apex kept: the polygon only grows)
+    chord_r = np.where(chord_r < _REL_EDGE * cap_r, 0.0, chord_r)
     ang = -lam[:, None] + step[:, None] * np.arange(CAP_SEGMENTS + 1)  # (N, S+1) about p̂
     radii = np.concatenate([chord_r[:, None], np.broadcast_to(cap_r[:, None], ang.shape), chord_r[:, None]], axis=1)
     ca = np.concatenate([cos_l[:, None], np.cos(ang), cos_l[:, None]], axis=1)
@@ -205,10 +208,15 @@ def minkowski_sum(a, b):
 
 
 def half_planes(poly):
-    """Outward unit normals (N, K, 2) and offsets (N, K) of the edges of CCW polygons."""
+    """Outward unit normals (N, K, 2) and offsets (N, K) of the edges of CCW polygons.
+
+    An edge shorter than 1e-7 of the polygon's extent has no accurate direction; it gets n = 0,
+    c = +inf (no constraint): the polygon then extends to its neighbours' lines, never shrinks.
+    """
     e = np.roll(poly, -1, axis=1) - poly
     length = np.hypot(e[..., 0], e[..., 1])
-    ok = length > _EDGE_EPS
+    size = np.abs(poly).max(axis=(1, 2), initial=0.0)[:, None]
+    ok = length > np.maximum(_EDGE_EPS, _REL_EDGE * size)  # dropping a tiny edge only grows the polygon
     inv = np.where(ok, 1.0 / np.where(ok, length, 1.0), 0.0)
     normals = np.stack([e[..., 1] * inv, -e[..., 0] * inv], axis=-1)
     offsets = np.where(ok, np.einsum("nkd,nkd->nk", normals, poly), np.inf)
