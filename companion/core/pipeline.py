@@ -1,0 +1,169 @@
+"""One tick of the whole method, top to bottom.
+
+    own state, tracked targets, t
+      -> guidance (Eqs 20-21): v_d
+      -> [at the avoidance rate] risk (Eqs 1-8), expansion (Eqs 12-14), TVO selection (Eqs 9-15): v_R
+      -> (u_c, psi_c) (Eq 22)
+      -> differentiator + SPAE (Eqs 23-31) + allocation: ThrusterCommand
+
+Pure: the caller supplies time inside ``OwnState.t_us``; nothing here reads a clock or a socket.
+The daemon (real time), the lockstep runner and replay all call ``Pipeline.step``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from companion.config import BoatProfile, MethodConfig
+from companion.core import colregs
+from companion.core.control import Controller
+from companion.core.geometry import wrap_angle
+from companion.core.guidance import GuidanceOutput, LOSGuidance, Route
+from companion.core.risk import assess, d1_d2
+from companion.core.selection import Reachable, select_velocity
+from companion.core.tvo import expanded_obstacles
+from companion.core.types import Diagnostics, OwnState, TargetSet, ThrusterCommand
+
+MODES = ("tvo", "vo", "vo-colregs")
+
+
+@dataclass(frozen=True)
+class Decision:
+    """The avoidance layer's answer: a collision-free velocity and what shaped it."""
+
+    v_r: np.ndarray  # (2,) over ground, m/s
+    u_c: float
+    psi_c: float
+    diagnostics: Diagnostics
+
+
+@dataclass(frozen=True)
+class Tick:
+    command: ThrusterCommand
+    u_c: float
+    psi_c: float
+    diagnostics: Diagnostics
+
+
+class Pipeline:
+    """Guidance -> avoidance -> control for one boat. Avoidance runs at its own (lower) rate."""
+
+    def __init__(
+        self,
+        method: MethodConfig,
+        boat: BoatProfile,
+        route: Route,
+        mode: str = "tvo",
+        current_estimate_ne: tuple[float, float] = (0.0, 0.0),
+    ):
+        if mode not in MODES:
+            raise ValueError(f"mode: {mode!r} is not one of {', '.join(MODES)}")
+        self.method = method
+        self.boat = boat
+        self.mode = mode
+        self.guidance = LOSGuidance(route, method.guidance)
+        self.controller = Controller(method, boat)
+        self.encounters = colregs.EncounterBook(method.colregs)
+        self.current_estimate = np.asarray(current_estimate_ne, dtype=float)
+        self.avoidance_period_us = max(1, round(1e6 / method.control.avoidance_rate_hz))
+        self._next_avoidance_us: int | None = None
+        self._decision: Decision | None = None
+        self.last_guidance: GuidanceOutput | None = None
+
+    # ------------------------------------------------------------------ avoidance layer
+
+    def avoidance_due(self, t_us: int) -> bool:
+        return self._next_avoidance_us is None or t_us >= self._next_avoidance_us
+
+    def decide(self, own: OwnState, targets: TargetSet) -> Decision:
+        """Guidance and avoidance only: v_d -> v_R -> (u_c, psi_c)."""
+        own_p = np.array([own.x, own.y], dtype=float)
+        own_v = np.array([own.vn, own.ve], dtype=float)
+        if not (np.all(np.isfinite(own_p)) and np.all(np.isfinite(own_v)) and math.isfinite(own.psi)):
+            raise ValueError("own state has a non-finite position, velocity or heading")
+        cfg = self.method
+        r_own = self.boat.hull.radius_m
+        u_max = self.boat.limits.top_speed_mps
+
+        # Eqs 20-21: desired velocity from the route.
+        g = self.guidance.step(own_p)
+        self.last_guidance = g
+        v_d = np.asarray(g.v_d, dtype=float)
+
+        # Eqs 1-8: risk of every target, then the COLREGS encounter each one is in (DESIGN §5).
+        p_rel = targets.p - own_p
+        d1, d2 = d1_d2(r_own, targets.radius, cfg.risk)
+        risk = assess(p_rel, own_v - targets.v, d1, d2, cfg.risk)
+        beta, beta_p = colregs.relative_bearings(own_p, own.psi, targets.p, np.full(len(targets), np.nan),
+                                                 targets.v)
+        classes = colregs.classify(beta, beta_p, targets.nav_status, cfg.colregs)
+        encounter = self.encounters.update(targets.ids, classes, risk.mu_comp, risk.tcpa,
+                                           np.hypot(p_rel[:, 0], p_rel[:, 1]), d2, own.t_us)
+
+        # Eqs 9-14: each target's truncated VO, expanded by V_B (tvo) or shifted by v_o exactly (baselines).
+        tcfg = cfg.tvo
+        obstacles = expanded_obstacles(p_rel, targets.v, r_own + targets.radius + tcfg.margin_m, risk.mu_comp,
+                                       risk.chi, risk.v_rel_norm, tcfg, u_max, expand=(self.mode == "tvo"))
+        # Eq 15: the free, reachable velocity nearest v_d (vo-colregs: only among COLREGS-abiding ones).
+        candidate_filter = None
+        if self.mode == "vo-colregs" and len(targets):
+            candidate_filter = colregs.hard_filter(own_p, own.psi, own_v, targets.p, targets.v, encounter, v_d,
+                                                   cfg.colregs)
+        reachable = Reachable(u_max=u_max, heading=own.psi, sector_half_width=tcfg.sector)
+        sel = select_velocity(v_d, obstacles, reachable, candidate_filter)
+        v_r = np.asarray(sel.v_r, dtype=float)
+
+        # Eq 22: v_R is over ground; u and psi are through the water (DESIGN §4).
+        v_w = v_r - self.current_estimate
+        u_c = float(np.hypot(v_w[0], v_w[1]))
+        # Below a small speed the direction of v_w means nothing: hold the heading.
+        psi_c = float(own.psi) if u_c < cfg.tvo.min_heading_speed_mps else float(np.arctan2(v_w[1], v_w[0]))
+        psi_c = float(wrap_angle(psi_c))
+
+        diag = Diagnostics(
+            t_us=own.t_us,
+            target_ids=targets.ids.copy(),
+            mu_comp=np.asarray(risk.mu_comp),
+            dcpa=np.asarray(risk.dcpa),
+            tcpa=np.asarray(risk.tcpa),
+            active=np.asarray(sel.active, dtype=bool),
+            encounter=tuple(colregs.Encounter(int(c)).name.lower() for c in encounter),
+            v_d=(float(v_d[0]), float(v_d[1])),
+            v_r=(float(v_r[0]), float(v_r[1])),
+            u_c=u_c,
+            psi_c=psi_c,
+            boxed_in=bool(sel.boxed_in),
+            candidates=int(sel.candidates),
+            avoidance_ran=True,
+            goal_reached=bool(g.done),
+        )
+        return Decision(v_r=v_r, u_c=u_c, psi_c=psi_c, diagnostics=diag)
+
+    # ------------------------------------------------------------------ one control tick
+
+    def step(self, own: OwnState, targets: TargetSet) -> Tick:
+        """One control tick; avoidance re-runs when its period has elapsed."""
+        if self.avoidance_due(own.t_us):
+            self._decision = self.decide(own, targets)
+            self._next_avoidance_us = own.t_us + self.avoidance_period_us
+            fresh = True
+        else:
+            fresh = False
+        d = self._decision
+        assert d is not None
+        out = self.controller.step(own.t_us, own, d.u_c, d.psi_c)
+        diag = d.diagnostics
+        diag = Diagnostics(
+            **{
+                **diag.__dict__,
+                "t_us": own.t_us,
+                "tau_surge": float(out.tau_surge),
+                "tau_yaw": float(out.tau_yaw),
+                "saturated": bool(out.saturated),
+                "avoidance_ran": fresh,
+            }
+        )
+        return Tick(command=out.command, u_c=d.u_c, psi_c=d.psi_c, diagnostics=diag)

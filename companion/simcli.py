@@ -1,0 +1,131 @@
+"""`companion sim SCENARIO`: run a scenario and report its encounters (lockstep, or over MAVLink)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from companion.core.pipeline import MODES
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="companion sim",
+        description="Run a scenario (config/scenarios/NAME.toml or a path) with an avoidance method, print the "
+        "encounter table and a summary, optionally write JSON metrics and plots.",
+        epilog="Examples: companion sim fig08_head_on --plot out/head_on.png ; "
+        "companion sim fig12_star --method vo --runs 5 --json out/star_vo.json ; "
+        "companion sim --list",
+    )
+    p.add_argument("scenario", nargs="?", help="scenario name (see --list) or path to a scenario TOML")
+    p.add_argument("--method", choices=MODES, default="tvo",
+                   help="tvo: the paper's method; vo: plain truncated VO; vo-colregs: VO with a hard COLREGS filter")
+    p.add_argument("--runs", type=int, default=1, help="repeat with seeds S..S+N-1 and sum (default 1)")
+    p.add_argument("--seed", type=int, default=None, help="first seed (default: the scenario's)")
+    p.add_argument("--duration", type=float, default=None, help="override the scenario duration, s")
+    p.add_argument("--json", metavar="FILE", help="write metrics as JSON ('-' for stdout)")
+    p.add_argument("--plot", metavar="FILE.png", help="write the trajectory chart (and FILE_timeseries.png)")
+    p.add_argument("--over-mavlink", action="store_true",
+                   help="run as two processes (sitl vehicle + companion daemon) over UDP on 127.0.0.1")
+    p.add_argument("--quiet", action="store_true", help="no encounter table, summary only")
+    p.add_argument("--list", action="store_true", help="list the shipped scenarios and exit")
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    from sitl.scenario import ScenarioError, list_scenarios, load_scenario
+
+    if args.list:
+        for name in list_scenarios():
+            sc = load_scenario(name)
+            print(f"{name:32s} {sc.description.splitlines()[0] if sc.description else ''}")
+        return 0
+    if not args.scenario:
+        build_parser().print_usage(sys.stderr)
+        print("companion sim: error: a SCENARIO is required (see --list)", file=sys.stderr)
+        return 2
+    if args.runs < 1:
+        print("companion sim: error: --runs must be >= 1", file=sys.stderr)
+        return 2
+    try:
+        scenario = load_scenario(args.scenario)
+    except ScenarioError as exc:
+        print(f"companion sim: {exc}", file=sys.stderr)
+        return 2
+
+    from companion.analysis import report
+    from companion.analysis.metrics import evaluate, sum_metrics
+
+    method_cfg = scenario.method_config()
+    seed0 = scenario.seed if args.seed is None else args.seed
+    runs = []
+    logs = []
+    for k in range(args.runs):
+        seed = seed0 + k
+        log = _run_one(scenario, args, seed)
+        m = evaluate(log, method_cfg)
+        runs.append(m)
+        logs.append(log)
+        if not args.quiet:
+            if args.runs > 1:
+                print(f"--- run {k + 1}/{args.runs} seed {seed}")
+            print(report.encounter_table(m))
+    total = sum_metrics(runs)
+    if args.runs == 1:
+        print(report.summary(runs[0]))
+        out = runs[0].to_json()
+    else:
+        out = total
+        print(report.table2({args.method: total}))
+    out["wall_time_s"] = sum(r.wall_time_s for r in runs)
+    out["sim_time_s"] = sum(r.sim_time_s for r in runs)
+    out["collisions"] = total["collisions"]
+    out["violations"] = total["violations"]
+    if args.json:
+        text = json.dumps(out, indent=2, default=float)
+        if args.json == "-":
+            print(text)
+        else:
+            Path(args.json).parent.mkdir(parents=True, exist_ok=True)
+            Path(args.json).write_text(text)
+    if args.plot:
+        from companion.analysis.plots import timeseries_figure, trajectory_figure
+
+        path = Path(args.plot)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        title = f"{scenario.name} ({args.method})"
+        trajectory_figure(logs[0], path, metrics=runs[0], title=title)
+        ts = path.with_name(path.stem + "_timeseries" + path.suffix)
+        timeseries_figure(logs[0], ts, mu_on=method_cfg.colregs.mu_on, title=title)
+        print(f"wrote {path} and {ts}")
+    return 0
+
+
+def _run_one(scenario, args, seed):
+    if args.over_mavlink:
+        from sitl.mavlink_run import run_over_mavlink
+
+        return run_over_mavlink(scenario, method=args.method, seed=seed, duration_s=args.duration)
+    from sitl.runner import run_lockstep
+
+    bar = None
+    duration = scenario.duration_s if args.duration is None else args.duration
+    if duration > 300 and sys.stderr.isatty():
+        from tqdm import tqdm
+
+        bar = tqdm(total=round(duration), unit="sim s", leave=False)
+    last = [0.0]
+
+    def progress(t_s: float) -> None:
+        if bar is not None:
+            bar.update(round(t_s - last[0]))
+            last[0] = round(t_s)
+
+    try:
+        return run_lockstep(scenario, args.method, seed, duration_s=args.duration, progress=progress)
+    finally:
+        if bar is not None:
+            bar.close()
