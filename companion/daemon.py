@@ -31,6 +31,7 @@ import math
 import signal
 import sys
 import time
+from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
@@ -47,7 +48,7 @@ from companion.daemon_config import DaemonConfig, load_daemon_config
 from companion.failsafe import ENGAGED, FailsafeMachine, Inputs, RiskSummary, State, assess_risk
 from companion.links.ais import AISVesselReceiver, open_ais_link
 from companion.links.mavlink import ROVER_MODES, MavlinkError, MavlinkLink, mav
-from companion.links.mavlink_out import OutputError, Setpoint, make_output
+from companion.links.mavlink_out import OutputError, RcOverrideOutput, Setpoint, make_output
 
 log = logging.getLogger("companion.daemon")
 
@@ -134,6 +135,36 @@ def drain(link: MavlinkLink, max_messages: int = 1000) -> int:
         link._dispatch(msg)  # noqa: SLF001 - see the docstring
         n += 1
     return n
+
+
+class ConfirmingRcOverride(RcOverrideOutput):
+    """Adapter: ``RcOverrideOutput.check`` compares SERVO_OUTPUT_RAW with the *first* probed PWM only; under
+    SPAE the command moves between the probe and the servo report, so it fails spuriously. Confirm when a
+    SERVO_OUTPUT_RAW received after the probe matches any PWM pair sent before it (recent history); the
+    timeout error stays the base class's."""
+
+    def __init__(self, link, cfg):
+        super().__init__(link, cfg)
+        self._hist: deque[tuple[int, int, int]] = deque(maxlen=256)
+
+    def send(self, sp: Setpoint) -> None:
+        if sp.command is not None:
+            self._hist.append((self.link.clock(), self.pwm(sp.command.left), self.pwm(sp.command.right)))
+        super().send(sp)
+
+    def check(self) -> None:
+        if self.confirmed or self._probe is None:
+            return
+        got = self.link.last.get("SERVO_OUTPUT_RAW")
+        if got is not None and got[0] > self._probe[0]:
+            left = getattr(got[1], f"servo{self.cfg.left_channel}_raw")
+            right = getattr(got[1], f"servo{self.cfg.right_channel}_raw")
+            tol = self.cfg.confirm_tolerance_us
+            if any(t <= got[0] and abs(left - a) <= tol and abs(right - b) <= tol for t, a, b in self._hist):
+                self.confirmed = True
+                log.info("rc_override confirmed: SERVO_OUTPUT_RAW %d/%d follows the overrides", left, right)
+                return
+        super().check()
 
 
 def _dedupe(points: list[tuple[float, float]], tol: float = 0.5) -> list[tuple[float, float]]:
@@ -247,7 +278,8 @@ class Daemon:
         self.pipeline = Pipeline(self.method, self.boat, route, cfg.pipeline_mode)
         if cfg.route.from_mission:
             self._sync_leg()
-        self.output = make_output(link, cfg.output)
+        self.output = (ConfirmingRcOverride(link, cfg.output) if cfg.output.mode == "rc_override"
+                       else make_output(link, cfg.output))
         self.output.start()
         if cfg.ais_sources.nmea:
             self.ais_link = open_ais_link(cfg.ais, link.origin)

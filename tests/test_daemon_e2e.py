@@ -208,6 +208,8 @@ def run_until_passed(vehicle: Vehicle, daemon: Proc, timeout_wall: float) -> dic
 
 def check_head_on(e: dict, daemon: Proc) -> None:
     log = daemon.text()
+    print(f"head-on: CPA {e['cpa']:.1f} m at t {e['t_cpa']:.1f} s, ship at {e['beta_deg']:.0f} deg from own bow, "
+          f"own max east {e['max_east']:.1f} m")
     assert e["cpa"] > R_SUM, f"collision: CPA {e['cpa']:.1f} m <= {R_SUM:.1f} m\n{log[-3000:]}"
     assert e["beta_deg"] < 0, f"ship on own starboard at CPA (beta {e['beta_deg']:.0f} deg): not port to port"
     assert e["max_east"] > 5.0, f"own ship did not alter to starboard (max east {e['max_east']:.1f} m)"
@@ -277,4 +279,68 @@ def test_attitude_target_head_on_then_orderly_exit(tmp_path):
         assert "overruns" in exit_line and "latency mean" in exit_line
     finally:
         daemon.stop()
+        vehicle.stop()
+
+
+def test_on_risk_takeover_and_hand_back_to_the_mission(tmp_path):
+    """The autopilot runs its mission in AUTO; the daemon takes over on risk (GUIDED) and hands back to AUTO at
+    the mission item ahead once clear."""
+    from companion.links.mavlink import MavlinkConfig, MavlinkLink, waypoint
+
+    mport, aport, uport = free_udp_port(), free_udp_port(), free_udp_port()
+    vehicle = Vehicle(["sitl", "vehicle", "--boat", "otter", "--lat", str(ORIGIN[0]), "--lon", str(ORIGIN[1]),
+                       "--heading", "0", "--vessel", f"{MMSI}:{SHIP0[0]}:{SHIP0[1]}:180:{-SHIP_V[0]}:SHIP",
+                       "--out", f"udpout:127.0.0.1:{mport}", "--out", f"udpout:127.0.0.1:{uport}",
+                       "--ais-udp", f"127.0.0.1:{aport}", "--speedup", str(K), "--print-state", "0.5"], tmp_path)
+    daemon = None
+    try:
+        # a mission of three waypoints north (seq 0 is home, as ArduPilot keeps it)
+        wps = [ned_to_geodetic(n, 0.0, ORIGIN) for n in (60.0, 400.0, 600.0)]
+        with MavlinkLink(MavlinkConfig(connection=f"udpin:127.0.0.1:{uport}", sysid=250, compid=190)) as gcs:
+            gcs.wait_heartbeat(10.0)
+            items = [waypoint(0, *ORIGIN[:2])] + [waypoint(i + 1, float(a), float(b)) for i, (a, b) in enumerate(wps)]
+            assert gcs.upload_mission(items)
+        cfg = tmp_path / "on_risk.toml"
+        cfg.write_text(f"""
+[mavlink]
+connection = "udpin:127.0.0.1:{mport}"
+[output]
+mode = "guided_velocity"
+[ais]
+udp_host = "127.0.0.1"
+udp_port = {aport}
+[route]
+from_mission = true
+[takeover]
+mode = "on_risk"
+mu_on = 0.5
+mu_clear = 0.2
+clear_s = 5.0
+[start]
+set_mode = true
+arm = true
+[status]
+interval_s = 2.0
+""")
+        daemon = Proc([sys.executable, "-m", "companion.cli", "run", "--config", str(cfg), "--time-scale", str(K)],
+                      tmp_path)
+        assert daemon.wait_for(lambda line: "-> standby:" in line, 20.0), daemon.text()[-3000:]
+        took = daemon.wait_for(lambda line: "-> taking_over:" in line, 40.0)
+        assert took is not None and f"MMSI {MMSI}" in took[1], daemon.text()[-3000:]
+        assert daemon.wait_for(lambda line: "taking_over -> active" in line, 10.0), daemon.text()[-3000:]
+        back = daemon.wait_for(lambda line: "handing_back -> standby" in line, 40.0)
+        assert back is not None, daemon.text()[-3000:]
+        seq_line = next(line for _t, _s, line in daemon.snapshot() if "MISSION_SET_CURRENT" in line)
+        # the encounter happens on the leg 60 m -> 400 m: the item ahead is seq 2
+        assert "MISSION_SET_CURRENT 2," in seq_line, seq_line
+        deadline = time.monotonic() + 3.0
+        while vehicle.states()[-1]["mode"] != "AUTO" and time.monotonic() < deadline:
+            time.sleep(0.1)
+        st = vehicle.states()
+        assert st[-1]["mode"] == "AUTO", st[-1]
+        e = encounter(st)
+        assert e["cpa"] > R_SUM, e
+    finally:
+        if daemon is not None:
+            daemon.stop()
         vehicle.stop()
