@@ -32,7 +32,7 @@ __all__ = ["Reachable", "Selection", "select_velocity", "time_to_collision", "EP
 EPS = 1e-7  # m/s: candidates on an obstacle boundary are pushed this far outside it
 REACH_TOL = 1e-6  # m/s: tolerance on the reachable set's boundary
 ON_BOUNDARY = 1e-5  # m/s: v_r this close to an obstacle's boundary marks it active
-CHUNK = 64  # candidates checked per vectorised free test
+CHUNK = 16  # candidates in the first vectorised free test (then x4 per round)
 MAX_PAIR_EDGES = 256  # bound on edges entering the O(E²) pairwise intersections
 RING_SPEEDS = (1.0, 0.75, 0.5, 0.25)  # fractions of u_max sampled when no exact candidate is free
 RING_STEP = math.radians(5.0)
@@ -115,16 +115,50 @@ def _violation(v, normals, offsets):
     return viol.reshape(m, n, k).max(axis=2)
 
 
-def _first_free(cands, normals, offsets, candidate_filter):
-    """Index of the first free candidate of ``cands`` (sorted nearest first), or -1."""
-    for i in range(0, cands.shape[0], CHUNK):
-        c = cands[i : i + CHUNK]
-        free = np.all(_violation(c, normals, offsets) >= 0.0, axis=1)
+class _FreeTest:
+    """Vectorised "outside every obstacle" test with a bounding-box prefilter."""
+
+    def __init__(self, vertices, normals, offsets):
+        self.normals, self.offsets = normals, offsets
+        self.lo = vertices.min(axis=1)  # (n, 2)
+        self.hi = vertices.max(axis=1)
+
+    def __call__(self, v):
+        """(M,) bool: rows of v outside (or on the boundary of) every obstacle."""
+        m, n = v.shape[0], self.offsets.shape[0]
+        if n == 0 or m == 0:
+            return np.ones(m, dtype=bool)
+        box = (
+            (v[:, None, 0] > self.lo[None, :, 0])
+            & (v[:, None, 0] < self.hi[None, :, 0])
+            & (v[:, None, 1] > self.lo[None, :, 1])
+            & (v[:, None, 1] < self.hi[None, :, 1])
+        )
+        i, j = np.nonzero(box)
+        free = np.ones(m, dtype=bool)
+        if i.size:
+            viol = np.einsum("pd,pkd->pk", v[i], self.normals[j]) - self.offsets[j]
+            inside = viol.max(axis=1) < 0.0
+            free[i[inside]] = False
+        return free
+
+
+def _first_free(cands, free_test, candidate_filter):
+    """Index of the first free candidate of ``cands`` (sorted nearest first), or -1.
+
+    Chunks grow geometrically: the answer is usually among the first few candidates.
+    """
+    i, size = 0, CHUNK
+    while i < cands.shape[0]:
+        c = cands[i : i + size]
+        free = free_test(c)
         if candidate_filter is not None and free.any():
             idx = np.flatnonzero(free)
             free[idx] = np.asarray(candidate_filter(c[idx]), dtype=bool).reshape(-1)
         if free.any():
             return i + int(np.argmax(free))
+        i += size
+        size *= 4
     return -1
 
 
@@ -208,6 +242,7 @@ def select_velocity(
     reach = np.max(-obstacles.offsets, axis=1, initial=-np.inf) <= region.u + REACH_TOL
     idx = np.flatnonzero(reach)
     normals, offsets = obstacles.normals[idx], obstacles.offsets[idx]
+    free_test = _FreeTest(obstacles.vertices[idx], normals, offsets)
     n_cand = 1
 
     def done(v_r, boxed=False, ttc=None):
@@ -229,7 +264,7 @@ def select_velocity(
         return Selection(v_r=v_r, active=active, boxed_in=boxed, candidates=n_cand, ttc=ttc)
 
     vd_ok = bool(region.contains(v_d[None])[0])
-    if vd_ok and _first_free(v_d[None], normals, offsets, candidate_filter) == 0:
+    if vd_ok and _first_free(v_d[None], free_test, candidate_filter) == 0:
         return done(v_d.copy())
 
     # ---- cheap exact candidates: projections, circle and sector crossings, reachable boundary
@@ -259,7 +294,7 @@ def select_velocity(
     cheap = np.concatenate(parts)
     n_cand = cheap.shape[0]
     cheap = _sorted_by_distance(cheap, v_d, region)
-    k = _first_free(cheap, normals, offsets, candidate_filter)
+    k = _first_free(cheap, free_test, candidate_filter)
     best = cheap[k] if k >= 0 else None
     d_best = math.hypot(*(best - v_d)) if best is not None else math.inf
 
@@ -272,7 +307,7 @@ def select_velocity(
         pts = _segment_pairs(pa, pe, pn, pa, pe, pn)
         n_cand += pts.shape[0]
         pts = _sorted_by_distance(pts, v_d, region, d_best)
-        k = _first_free(pts, normals, offsets, candidate_filter)
+        k = _first_free(pts, free_test, candidate_filter)
         if k >= 0:
             best = pts[k]
     if best is not None:
@@ -282,7 +317,7 @@ def select_velocity(
     ring = _ring(region, v_d)
     n_cand += ring.shape[0]
     ring_sorted = _sorted_by_distance(ring, v_d, region)
-    k = _first_free(ring_sorted, normals, offsets, candidate_filter)
+    k = _first_free(ring_sorted, free_test, candidate_filter)
     if k >= 0:
         return done(ring_sorted[k])
     pool = np.concatenate([ring_sorted, cheap[:MAX_PAIR_EDGES]])

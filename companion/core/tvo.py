@@ -182,6 +182,11 @@ def vb_polygons(v_o, lo, hi, dphi, steps):
     return np.stack([radii * np.cos(ang), radii * np.sin(ang)], axis=-1)
 
 
+def _next(poly):
+    """poly[:, k + 1] cyclically (cheaper than np.roll)."""
+    return np.concatenate([poly[:, 1:], poly[:, :1]], axis=1)
+
+
 def _bottom(poly):
     """Index per row of the lowest (min y, then min x) vertex: where a CCW edge walk starts at angle 0."""
     y = poly[..., 1]
@@ -197,7 +202,7 @@ def minkowski_sum(a, b):
     n = a.shape[0]
     rows = np.arange(n)
     start = a[rows, _bottom(a)] + b[rows, _bottom(b)]
-    edges = np.concatenate([np.roll(a, -1, axis=1) - a, np.roll(b, -1, axis=1) - b], axis=1)
+    edges = np.concatenate([_next(a) - a, _next(b) - b], axis=1)
     ang = np.mod(np.arctan2(edges[..., 1], edges[..., 0]), 2.0 * math.pi)
     order = np.argsort(ang, axis=1, kind="stable")
     edges = np.take_along_axis(edges, order[..., None], axis=1)
@@ -213,7 +218,7 @@ def half_planes(poly):
     An edge shorter than 1e-7 of the polygon's extent has no accurate direction; it gets n = 0,
     c = +inf (no constraint): the polygon then extends to its neighbours' lines, never shrinks.
     """
-    e = np.roll(poly, -1, axis=1) - poly
+    e = _next(poly) - poly
     length = np.hypot(e[..., 0], e[..., 1])
     size = np.abs(poly).max(axis=(1, 2), initial=0.0)[:, None]
     ok = length > np.maximum(_EDGE_EPS, _REL_EDGE * size)  # dropping a tiny edge only grows the polygon
@@ -284,17 +289,21 @@ def avoid(
     """
     if mode not in MODES:
         raise ValueError(f"avoid: mode {mode!r} is not one of {', '.join(MODES)}")
-    own_p = _finite("own_p", own_p).reshape(2)
-    own_v = _finite("own_v", own_v).reshape(2)
-    v_d = _finite("v_d", v_d).reshape(2)
-    own_psi = float(_finite("own_psi", own_psi))
-    r_own = float(_finite("r_own", r_own))
-    u_max = float(_finite("u_max", u_max))
+    own_p = np.asarray(own_p, dtype=float).reshape(2)
+    own_v = np.asarray(own_v, dtype=float).reshape(2)
+    v_d = np.asarray(v_d, dtype=float).reshape(2)
+    own_psi, r_own, u_max = float(own_psi), float(r_own), float(u_max)
+    tp = np.asarray(tgt.p, dtype=float).reshape(-1, 2)
+    tv = np.asarray(tgt.v, dtype=float).reshape(-1, 2)
+    tr = np.asarray(tgt.radius, dtype=float).reshape(-1)
+    scalars = np.array([own_psi, r_own, u_max])
+    if not (np.isfinite(scalars).all() and np.isfinite(own_p).all() and np.isfinite(own_v).all()
+            and np.isfinite(v_d).all() and np.isfinite(tp).all() and np.isfinite(tv).all() and np.isfinite(tr).all()):
+        for name, x in (("own_p", own_p), ("own_v", own_v), ("v_d", v_d), ("own_psi", own_psi), ("r_own", r_own),
+                        ("u_max", u_max), ("targets.p", tp), ("targets.v", tv), ("targets.radius", tr)):
+            _finite(name, x)
     if u_max < 0.0 or r_own < 0.0:
         raise ValueError(f"avoid: u_max and r_own must be >= 0 (got {u_max}, {r_own})")
-    tp = _finite("targets.p", tgt.p).reshape(-1, 2)
-    tv = _finite("targets.v", tgt.v).reshape(-1, 2)
-    tr = _finite("targets.radius", tgt.radius).reshape(-1)
     p_rel = tp - own_p
     v_rel = own_v - tv
     d1, d2 = d1_d2(r_own, tr, method_cfg.risk)
