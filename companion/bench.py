@@ -41,13 +41,14 @@ def bench_avoidance(n_targets: int, ticks: int = 200, seed: int = 0, method: str
     u_max = 3.0
     scenes = [_scene(n_targets, rng, cfg, u_max) for _ in range(max(ticks, 1))]
     own_v = np.array([2.0, 0.0])
-    times, cands = [], []
+    times, cands, boxed = [], [], []
     avoid(np.zeros(2), own_v, 0.0, 1.5, scenes[0], own_v, cfg, u_max, "tvo")  # warm-up
     for tg in scenes:
         t0 = time.perf_counter_ns()
         res = avoid(np.zeros(2), own_v, 0.0, 1.5, tg, own_v, cfg, u_max, "tvo")
         times.append(time.perf_counter_ns() - t0)
         cands.append(res.selection.candidates)
+        boxed.append(res.selection.boxed_in)
     us = np.array(times) / 1e3
     med = float(np.median(us))
     return {
@@ -56,6 +57,7 @@ def bench_avoidance(n_targets: int, ticks: int = 200, seed: int = 0, method: str
         "p99_us": round(float(np.percentile(us, 99)), 1),
         "us_per_target": round(med / max(n_targets, 1), 2),
         "candidates": int(np.median(cands)),
+        "boxed_in_frac": round(float(np.mean(boxed)), 3),  # scenes with no free reachable velocity
     }
 
 
