@@ -1,0 +1,109 @@
+"""One tick of the whole pipeline: rates, diagnostics, baselines and bad input."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+from companion.config import load_boat, load_method
+from companion.core.guidance import Route
+from companion.core.pipeline import Pipeline
+from companion.core.types import OwnState, TargetSet
+
+METHOD = load_method("paper")
+BOAT = load_boat("paper_usv")
+US = 1_000_000
+
+
+def _route():
+    return Route(np.array([[0.0, 0.0], [0.0, 200.0]]))  # due east
+
+
+def _own(t_us, x=0.0, y=0.0, psi=math.pi / 2, speed=0.5):
+    return OwnState(t_us=t_us, x=x, y=y, vn=speed * math.cos(psi), ve=speed * math.sin(psi), psi=psi, r=0.0,
+                    pos_t_us=t_us, att_t_us=t_us)
+
+
+def _head_on(dist=14.0, speed=0.3):
+    return TargetSet.of([257000001], [[0.0, dist]], [[0.0, -speed]], [2.0])
+
+
+def test_free_route_commands_the_guidance_velocity():
+    pipe = Pipeline(METHOD, BOAT, _route())
+    tick = pipe.step(_own(0), TargetSet.empty())
+    d = tick.diagnostics
+    assert d.avoidance_ran and not d.boxed_in
+    assert tick.u_c == pytest.approx(METHOD.guidance.u_d_mps)
+    assert tick.psi_c == pytest.approx(math.pi / 2, abs=1e-6)
+    assert d.v_r == pytest.approx(d.v_d)
+    assert -1.0 <= tick.command.left <= 1.0 and -1.0 <= tick.command.right <= 1.0
+
+
+def test_head_on_target_gives_a_starboard_decision_with_diagnostics():
+    pipe = Pipeline(METHOD, BOAT, _route())
+    tick = pipe.step(_own(0), _head_on())
+    d = tick.diagnostics
+    assert d.target_ids.tolist() == [257000001]
+    assert d.mu_comp.shape == (1,) and 0.0 < d.mu_comp[0] <= 1.0
+    assert d.tcpa[0] > 0.0 and d.dcpa[0] == pytest.approx(0.0, abs=1e-9)
+    assert d.active.tolist() == [True]
+    assert d.encounter == ("head_on",)
+    # starboard = clockwise = heading larger than the route's 90 deg (or slowing on the route)
+    assert tick.psi_c > math.pi / 2 + 1e-3 or tick.u_c < METHOD.guidance.u_d_mps
+
+
+def test_avoidance_runs_at_its_own_rate():
+    """10 Hz avoidance inside a 100 Hz control loop: decisions are recomputed every 10th tick only."""
+    pipe = Pipeline(METHOD, BOAT, _route())
+    dt_us = round(METHOD.control.dt_s * US)
+    ran = [pipe.step(_own(k * dt_us), _head_on()).diagnostics.avoidance_ran for k in range(30)]
+    assert [k for k, r in enumerate(ran) if r] == [0, 10, 20]
+
+
+def test_avoidance_at_control_rate():
+    fast = dataclasses.replace(METHOD, control=dataclasses.replace(METHOD.control, avoidance_rate_hz=100.0))
+    pipe = Pipeline(fast, BOAT, _route())
+    dt_us = round(fast.control.dt_s * US)
+    assert all(pipe.step(_own(k * dt_us), _head_on()).diagnostics.avoidance_ran for k in range(10))
+
+
+def test_held_decision_between_avoidance_ticks():
+    pipe = Pipeline(METHOD, BOAT, _route())
+    first = pipe.step(_own(0), _head_on())
+    # between avoidance ticks the targets passed are not looked at: the decision is held
+    later = pipe.step(_own(10_000), TargetSet.empty())
+    assert later.psi_c == first.psi_c and later.u_c == first.u_c
+    assert later.diagnostics.target_ids.tolist() == [257000001]
+
+
+def test_baselines_differ_from_the_method():
+    """vo trusts the reported velocity exactly; the paper method expands it (Eqs 12-14)."""
+    own = _own(0)
+    tgt = TargetSet.of([7], [[3.0, 12.0]], [[0.0, -0.3]], [2.0])
+    res = {m: Pipeline(METHOD, BOAT, _route(), mode=m).step(own, tgt) for m in ("tvo", "vo", "vo-colregs")}
+    assert res["tvo"].diagnostics.v_r != res["vo"].diagnostics.v_r
+    for tick in res.values():
+        assert math.isfinite(tick.u_c) and math.isfinite(tick.psi_c)
+
+
+def test_unknown_mode_is_an_error():
+    with pytest.raises(ValueError, match="mode"):
+        Pipeline(METHOD, BOAT, _route(), mode="rvo")
+
+
+def test_nan_own_state_is_rejected():
+    pipe = Pipeline(METHOD, BOAT, _route())
+    with pytest.raises(ValueError, match="non-finite"):
+        pipe.step(dataclasses.replace(_own(0), x=float("nan")), TargetSet.empty())
+
+
+def test_saturation_is_reported():
+    """A full reversal of course asks for more yaw moment than the thrusters give: allocation saturates."""
+    route = Route(np.array([[0.0, 0.0], [0.0, -200.0]]))  # due west while heading east
+    pipe = Pipeline(METHOD, BOAT, route)
+    dt_us = round(METHOD.control.dt_s * US)
+    sat = [pipe.step(_own(k * dt_us, speed=0.8), TargetSet.empty()).diagnostics.saturated for k in range(300)]
+    assert any(sat)
