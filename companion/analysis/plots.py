@@ -110,6 +110,23 @@ def _save(fig: Figure, path) -> Path:
     return path
 
 
+def _frame_own_ship(ax, log: RunLog) -> None:
+    """View the own ship's track and route (plus a margin), not a far-travelling ship's whole path."""
+    own = np.asarray(log.own.p, dtype=float).reshape(-1, 2)
+    pts = np.vstack([own, np.asarray(log.route, dtype=float).reshape(-1, 2)])
+    pts = pts[np.all(np.isfinite(pts), axis=1)]
+    if not len(pts):
+        ax.set_aspect("equal", adjustable="datalim")
+        return
+    lo, hi = pts.min(axis=0), pts.max(axis=0)
+    radii = [log.own.radius] + [tg.radius for tg in log.targets]
+    pad = max(0.15 * float(np.max(hi - lo)), 3.0 * max(radii), 5.0)
+    centre, half = (lo + hi) / 2, float(np.max(hi - lo)) / 2 + pad
+    ax.set_xlim(centre[1] - half, centre[1] + half)
+    ax.set_ylim(centre[0] - half, centre[0] + half)
+    ax.set_aspect("equal", adjustable="box")
+
+
 def trajectory_figure(
     log: RunLog, path, every_s: float = 8.0, *, metrics=None, title: str | None = None
 ) -> Path:
@@ -143,8 +160,7 @@ def trajectory_figure(
                 fontsize=8,
                 color="crimson",
             )
-    ax.set_aspect("equal", adjustable="datalim")
-    ax.autoscale_view()
+    _frame_own_ship(ax, log)
     ax.set_xlabel("east (m)")
     ax.set_ylabel("north (m)")
     ax.grid(True, lw=0.3, alpha=0.5)
