@@ -88,7 +88,11 @@ class ColregsConfig:
 
     head_on_deg: float = _p("deg", 0.0, 90.0)  # theta_h
     abaft_beam_deg: float = _p("deg", 90.0, 180.0)  # 112.5 deg
-    mu_on: float = _p("-", 0.0, 1.0)  # encounter opens at mu_comp >= mu_on with TCPA > 0
+    mu_on: float = _p("-", 0.0, 1.0)  # encounter opens at mu_comp >= mu_on with 0 < TCPA <= open_tcpa_s
+    # opening horizon: an encounter opens only once TCPA <= this (inf = DESIGN §5 as written). With
+    # w_DCPA >= mu_on a small DCPA alone reaches mu_on at any range, so without a horizon an encounter
+    # opens (and freezes its class) thousands of seconds before the meeting; the TOMLs use kappa.
+    open_tcpa_s: float = _p("s", 0.0, lo_open=True, default=math.inf)
     t_act_s: float = _p("s", 0.0)  # stand-on may act once TCPA <= t_act (Rule 17(b))
     standon_course_tol_deg: float = _p("deg", 0.0, 180.0)
     standon_speed_tol_mps: float = _p("m/s", 0.0)

@@ -366,3 +366,17 @@ def test_bearings_in_range_and_every_geometry_classified(ox, oy, opsi, tx, ty, t
         E.CROSSING_STAND_ON: beta[0] < 0,
     }
     assert expected[k]
+
+
+def test_encounter_opens_only_within_the_tcpa_horizon():
+    # one opening rule (core.colregs.opens) for the book and for analysis: mu >= mu_on, 0 < TCPA <= open_tcpa_s
+    h = CFG.open_tcpa_s
+    assert h == 40.0  # paper.toml: 2 kappa
+    assert cr.opens([0.7, 0.7, 0.7, 0.7, 0.2, np.nan], [h + 1.0, h, 1.0, 0.0, 5.0, 5.0], CFG).tolist() == [
+        False, True, True, False, False, False,
+    ]
+    book = cr.EncounterBook(CFG)
+    # a small DCPA alone gives mu = w_dcpa = 0.7 >= mu_on at any range: not yet an encounter far out
+    assert book.update([9], [E.CROSSING_STAND_ON], [0.7], [3000.0], [1500.0], 16.0, t_us=0).tolist() == [E.NONE]
+    assert book.update([9], [E.CROSSING_GIVE_WAY], [0.7], [h], [40.0], 16.0, t_us=1).tolist() == [E.CROSSING_GIVE_WAY]
+    assert cr.closes([-1.0, -1.0, 1.0], [17.0, 15.0, 17.0], 16.0).tolist() == [True, False, False]

@@ -130,7 +130,9 @@ def test_head_on_port_to_port_at_5m():
     assert e.crossed_ahead is None
     assert m.collisions == 0 and m.violations == 0
     assert m.min_separation_m == pytest.approx(1.0, abs=1e-6)
-    assert e.t_open_s == 0.0 and e.opened_by == "risk"
+    # opens once TCPA <= open_tcpa_s (40 s, 2 kappa): 1 m/s closing, CPA at 100 s -> 60 s
+    assert e.t_open_s == 60.0 and e.opened_by == "risk"
+    assert e.tcpa_open_s == pytest.approx(PAPER.colregs.open_tcpa_s, abs=0.5)
     assert e.t_close_s > 100.0  # closes after CPA once range > d2
     assert m.route_deviation_max_m == pytest.approx(0.0, abs=1e-9)
     assert m.path_length_m == pytest.approx(100.0)
@@ -209,7 +211,8 @@ def standon_log(deviate: bool):
 
 
 def test_stand_on_that_deviates_is_violation():
-    m = evaluate(standon_log(True), PAPER)
+    # the synthetic boat swerves long before TCPA = open_tcpa_s: judge it with DESIGN §5's unbounded opening
+    m = evaluate(standon_log(True), PAPER, tcpa_horizon_s=math.inf)
     (e,) = m.encounters
     assert e.type == "crossing-stand-on" and e.rule == "Rule 17"
     assert e.violation and "stand-on" in e.violation_reason
@@ -267,14 +270,19 @@ def test_target_met_twice_on_loops_gives_two_encounters():
         assert e.target_id == 505
         assert e.cpa_m == pytest.approx(6.0, abs=0.05)
         assert e.side == "starboard" and not e.collision
-        # DESIGN §5 as written: w_DCPA (0.7) >= mu_on (0.3), so a small DCPA opens the encounter at any
-        # range -- here ~66 m across the circle -- and the class is frozen there (stand-on).
-        assert e.range_open_m > 60.0 and e.type == "crossing-stand-on" and not e.violation
     assert sum_metrics([m])["n_encounters"] == 2
-    # with a TCPA horizon (kappa) first risk comes near the meeting: target on own starboard -> give way
-    h = evaluate(log, PAPER, tcpa_horizon_s=PAPER.tvo.kappa_s)
-    assert [e.type for e in h.encounters] == ["crossing-give-way"] * 2
-    assert all(e.range_open_m < 25.0 for e in h.encounters)
+    # with the opening horizon (open_tcpa_s = 2 kappa = 40 s) first risk comes at ~34 m, not across the
+    # circle; on these curved courses the class there is still stand-on (at <= 22 m it is give-way)
+    assert all(25.0 < e.range_open_m < 40.0 for e in m.encounters)
+    assert [e.type for e in m.encounters] == ["crossing-stand-on"] * 2
+    k = evaluate(log, PAPER, tcpa_horizon_s=PAPER.tvo.kappa_s)
+    assert [e.type for e in k.encounters] == ["crossing-give-way"] * 2
+    # DESIGN §5 as written (no horizon): w_DCPA (0.7) >= mu_on (0.3), so a small DCPA opens the encounter at
+    # any range -- here ~66 m across the circle -- and the class is frozen there (stand-on)
+    h = evaluate(log, PAPER, tcpa_horizon_s=math.inf)
+    assert len(h.encounters) == 2
+    for e in h.encounters:
+        assert e.range_open_m > 60.0 and e.type == "crossing-stand-on" and not e.violation
 
 
 def test_segmentation_agrees_with_core_encounter_book():
@@ -302,7 +310,7 @@ def test_segmentation_agrees_with_core_encounter_book():
 def test_target_lost_closes_encounter():
     log = head_on(-5.0)
     log.targets[0].p[(log.t > 40) & (log.t < 50)] = np.nan  # no data for 10 s, well before the CPA
-    m = evaluate(log, PAPER)
+    m = evaluate(log, PAPER, tcpa_horizon_s=math.inf)  # open from the start (the gap is before TCPA = 40 s)
     assert len(m.encounters) == 2
     assert m.encounters[0].t_close_s == pytest.approx(40.5)
     assert m.encounters[1].cpa_m == pytest.approx(5.0, abs=1e-6)

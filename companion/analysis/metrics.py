@@ -10,8 +10,8 @@ How things are measured (the choices the paper leaves open):
   configuration (``mu_source="recompute"``, the default), so that baselines that log nothing, or log
   their own notion of risk, are judged identically. ``mu_source="log"`` uses the logged ``mu_comp``
   column instead (what the boat itself saw); TCPA and range still come from the trajectories.
-- *Encounters* follow DESIGN §5: one opens at the first sample where μ_comp ≥ μ_on with TCPA > 0
-  ("first risk") and keeps the class it was given then (``core.colregs.classify`` on the logged
+- *Encounters* follow DESIGN §5: one opens at the first sample where μ_comp ≥ μ_on with
+  0 < TCPA ≤ ``colregs.open_tcpa_s`` ("first risk", ``core.colregs.opens``: the horizon is ours, see there) and keeps the class it was given then (``core.colregs.classify`` on the logged
   states at that sample) until it closes (TCPA ≤ 0 and range > d2, or the target's state is unknown
   (NaN), EncounterBook's 'lost'; a test checks the split agrees with ``core.colregs.EncounterBook``,
   which is not used directly because analysis needs sample indices and contact-opened encounters).
@@ -43,7 +43,7 @@ How things are measured (the choices the paper leaves open):
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 
 import numpy as np
 
@@ -329,14 +329,15 @@ def evaluate(
 ) -> RunMetrics:
     """All metrics of one run (see the module docstring for how each is measured).
 
-    ``tcpa_horizon_s``: when given, first risk also needs TCPA ≤ this (e.g. κ). Not in DESIGN §5 and
-    off by default; it exists because with w_DCPA ≥ μ_on a small DCPA alone opens an encounter at
-    any range, freezing the class at a geometry far from the actual meeting.
+    ``tcpa_horizon_s``: overrides the opening horizon ``colregs.open_tcpa_s`` (first risk needs
+    0 < TCPA ≤ it; ``math.inf`` = DESIGN §5 as written). By default the method configuration's value is
+    used, the same one the avoidance's EncounterBook uses (``core.colregs.opens``).
     """
     t = np.asarray(log.t, dtype=float)
     T = len(t)
     own = log.own
     cfg = method.colregs
+    open_cfg = cfg if tcpa_horizon_s is None else replace(cfg, open_tcpa_s=float(tcpa_horizon_s))
     mu, tcpa, rng, d2 = _risk_arrays(log, method, mu_source)
 
     encounters: list[EncounterMetrics] = []
@@ -358,12 +359,10 @@ def evaluate(
         contact_events += int(np.sum(np.diff(np.concatenate([[0], seg_contact.astype(int)])) == 1))
         contact = np.zeros(T, dtype=bool)
         contact[: len(seg_contact)] = seg_contact
-        with np.errstate(invalid="ignore"):
-            risk_on = (mu[:, j] >= cfg.mu_on) & (tcpa[:, j] > 0)
-            if tcpa_horizon_s is not None:
-                risk_on &= tcpa[:, j] <= tcpa_horizon_s
-            # closes at TCPA <= 0 and range > d2, or when the target is not known (EncounterBook's 'lost')
-            close = ((tcpa[:, j] <= 0) & (rng[:, j] > d2[j])) | ~np.isfinite(rng[:, j])
+        # one opening/closing rule with the avoidance's EncounterBook (core.colregs.opens / closes)
+        risk_on = colregs.opens(mu[:, j], tcpa[:, j], open_cfg)
+        # closes at TCPA <= 0 and range > d2, or when the target is not known (EncounterBook's 'lost')
+        close = colregs.closes(tcpa[:, j], rng[:, j], d2[j]) | ~np.isfinite(rng[:, j])
         for i0, i1, why in _segments(risk_on, close, contact):
             encounters.append(_encounter(log, method, j, i0, i1, why, dseg, sseg, mu, tcpa, rng, rsum))
 

@@ -160,8 +160,32 @@ class EncounterRecord:
     closed_by: str = ""  # 'cpa' (TCPA ≤ 0 and range > d2) or 'lost' (target no longer reported)
 
 
+def opens(mu_comp, tcpa, cfg: ColregsConfig) -> np.ndarray:
+    """First risk, the one opening rule for avoidance (EncounterBook) and analysis (metrics.evaluate).
+
+    μ_comp ≥ μ_on with 0 < TCPA ≤ ``cfg.open_tcpa_s`` (broadcasts; NaN gives False). DESIGN §5 says only
+    "μ_comp ≥ μ_on with TCPA > 0"; the horizon is ours. Worked through Eqs 5-7, μ_TCPA > 0 only within d2,
+    so farther out μ_comp = w_DCPA·μ_DCPA, and with w_DCPA (0.7) ≥ μ_on (0.3) a small DCPA alone opens an
+    encounter at any range (TCPA of thousands of seconds on two circles) and freezes its class at a
+    geometry unrelated to the meeting (a crossing seen as stand-on half a lap early). The TOMLs set the
+    horizon to 2κ: the TVO ignores collisions later than κ, but its expanded obstacle (V_B up to
+    (k1 + Λ1)|v_o|, plus the margin) reacts somewhat before TCPA = κ, and the class must be taken from the
+    geometry before own ship turns.
+    """
+    mu = np.asarray(mu_comp, dtype=float)
+    tc = np.asarray(tcpa, dtype=float)
+    with np.errstate(invalid="ignore"):
+        return (mu >= cfg.mu_on) & (tc > 0.0) & (tc <= cfg.open_tcpa_s)
+
+
+def closes(tcpa, rng, d2) -> np.ndarray:
+    """An open encounter closes when TCPA ≤ 0 and range > d2 (DESIGN §5); NaN gives False."""
+    with np.errstate(invalid="ignore"):
+        return (np.asarray(tcpa, dtype=float) <= 0.0) & (np.asarray(rng, dtype=float) > np.asarray(d2, dtype=float))
+
+
 class EncounterBook:
-    """Per-target encounter state: opens at μ_comp ≥ μ_on with TCPA > 0, closes at TCPA ≤ 0 and range > d2."""
+    """Per-target encounter state: opens at first risk (``opens``), closes at TCPA ≤ 0 and range > d2."""
 
     def __init__(self, cfg: ColregsConfig):
         self.cfg = cfg
@@ -181,17 +205,17 @@ class EncounterBook:
         tcpa = np.asarray(tcpa, dtype=float).reshape(n)
         rng = np.asarray(rng, dtype=float).reshape(n)
         d2 = np.broadcast_to(np.asarray(d2, dtype=float), (n,))
-        opens = (mu >= self.cfg.mu_on) & (tcpa > 0.0) & (classes != int(Encounter.NONE))
-        closes = (tcpa <= 0.0) & (rng > d2)
+        opening = opens(mu, tcpa, self.cfg) & (classes != int(Encounter.NONE))
+        closing = closes(tcpa, rng, d2)
         out = np.zeros(n, dtype=np.int64)
         present = set()
         for i, tid in enumerate(ids.tolist()):
             present.add(tid)
             rec = self.open.get(tid)
-            if rec is not None and closes[i]:
+            if rec is not None and closing[i]:
                 self._close(rec, t_us, "cpa")
                 rec = None
-            elif rec is None and opens[i]:
+            elif rec is None and opening[i]:
                 rec = EncounterRecord(tid, Encounter(int(classes[i])), t_us)
                 self.open[tid] = rec
             if rec is not None:
