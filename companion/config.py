@@ -64,6 +64,9 @@ class TVOConfig:
     min_heading_speed_mps: float = _p("m/s", 0.0)  # below: psi_c holds current heading
     arc_step_deg: float = _p("deg", 1.0, 15.0)  # V_B outer arc polygon step (<= 15 deg)
     chord_tolerance_mps: float = _p("m/s", 0.0, default=0.0)  # documented chord sagitta allowance
+    # selection hysteresis (ours, core/pipeline.py): keep the previous decision's way round each obstacle
+    # (port leg, starboard leg, or slowing under the truncation) unless switching saves more than this
+    side_hysteresis_mps: float = _p("m/s", 0.0, default=0.0)
 
     @property
     def b(self) -> float:

@@ -107,3 +107,16 @@ def test_saturation_is_reported():
     dt_us = round(METHOD.control.dt_s * US)
     sat = [pipe.step(_own(k * dt_us, speed=0.8), TargetSet.empty()).diagnostics.saturated for k in range(300)]
     assert any(sat)
+
+
+def test_exit_class_port_starboard_and_under_the_truncation():
+    # target 20 m north, stopped, R = 4.5: lambda = asin(0.225) ~ 13 deg
+    from types import SimpleNamespace
+
+    from companion.core.pipeline import exit_class
+
+    obs = SimpleNamespace(p_rel=np.array([[20.0, 0.0]]), v_o=np.zeros((1, 2)), radius_sum=np.array([4.5]))
+    v = np.array([[0.5, 0.0], [0.5, 0.3], [0.5, -0.3], [0.0, 0.0], [0.5, 0.01]])
+    assert exit_class(v, obs)[:, 0].tolist() == [0, 1, -1, 0, 0]
+    assert exit_class(v, SimpleNamespace(p_rel=np.zeros((0, 2)), v_o=np.zeros((0, 2)),
+                                         radius_sum=np.zeros(0))).shape == (5, 0)

@@ -30,6 +30,29 @@ from companion.core.types import Diagnostics, OwnState, TargetSet, ThrusterComma
 MODES = ("tvo", "vo", "vo-colregs")
 
 
+def exit_class(v, obstacles) -> np.ndarray:
+    """(M, N) way velocity rows ``v`` (M, 2) pass each target: -1 port leg, +1 starboard leg, 0 "under" it.
+
+    In relative velocity w = v − v_o (reported v_o): the angle α of w from p̂ (p_rel's direction),
+    + clockwise. |α| ≥ λ/2 (λ = asin(R/D), the cone's half angle) is a leg of the cone: +1 when w passes
+    clockwise of (to the right of) the target as seen from own ship (in a head-on: altered to starboard,
+    port to port), −1 anticlockwise; within λ/2 the velocity aims at the target and is free only by being slower than
+    the truncation (collision later than κ): class 0. Used by the selection hysteresis only.
+    """
+    v = np.asarray(v, dtype=float).reshape(-1, 2)
+    p = np.asarray(obstacles.p_rel, dtype=float).reshape(-1, 2)
+    n = p.shape[0]
+    if n == 0:
+        return np.zeros((v.shape[0], 0), dtype=np.int64)
+    w = v[:, None, :] - np.asarray(obstacles.v_o, dtype=float)[None]  # (M, N, 2)
+    d = np.hypot(p[:, 0], p[:, 1])
+    lam = np.arcsin(np.clip(np.asarray(obstacles.radius_sum, dtype=float) / np.maximum(d, 1e-9), 0.0, 1.0))
+    alpha = wrap_angle(np.arctan2(w[..., 1], w[..., 0]) - np.arctan2(p[:, 1], p[:, 0])[None])
+    side = np.where(alpha >= 0.0, 1, -1)
+    small = np.hypot(w[..., 0], w[..., 1]) < 1e-9
+    return np.where((np.abs(alpha) >= 0.5 * lam[None]) & ~small, side, 0).astype(np.int64)
+
+
 @dataclass(frozen=True)
 class Decision:
     """The avoidance layer's answer: a collision-free velocity and what shaped it."""
@@ -71,6 +94,7 @@ class Pipeline:
         self.avoidance_period_us = max(1, round(1e6 / method.control.avoidance_rate_hz))
         self._next_avoidance_us: int | None = None
         self._decision: Decision | None = None
+        self._exits: dict[int, int] = {}  # target id -> exit class of the last v_R it shaped (hysteresis)
         self.last_guidance: GuidanceOutput | None = None
 
     # ------------------------------------------------------------------ avoidance layer
@@ -114,6 +138,7 @@ class Pipeline:
                                                    cfg.colregs)
         reachable = Reachable(u_max=u_max, heading=own.psi, sector_half_width=tcfg.sector)
         sel = select_velocity(v_d, obstacles, reachable, candidate_filter)
+        sel = self._keep_exits(sel, v_d, obstacles, reachable, candidate_filter, targets, risk.tcpa)
         v_r = np.asarray(sel.v_r, dtype=float)
 
         # Eq 22: v_R is over ground; u and psi are through the water (DESIGN §4).
@@ -141,6 +166,51 @@ class Pipeline:
             goal_reached=bool(g.done),
         )
         return Decision(v_r=v_r, u_c=u_c, psi_c=psi_c, diagnostics=diag)
+
+    def _keep_exits(self, sel, v_d, obstacles, reachable, candidate_filter, targets: TargetSet, tcpa):
+        """Selection hysteresis (ours): keep the previous decision's way out of each obstacle when it costs little.
+
+        Eq 15 takes the free velocity nearest v_d. Where two exits of an obstacle are nearly as near (slowing
+        under the truncation chord vs turning past a leg in a head-on; port vs starboard leg), measurement
+        noise on p_rel and v_o flips the answer from tick to tick: fig08_head_on alternated between
+        u_c 0.2 m/s straight on and u_c 0.5 m/s at +37 deg every 1-2 s. So: remember, per target, the exit
+        class of the last v_R that it shaped (``exit_class``); the next time it shapes v_R, also find the
+        nearest free velocity with the same classes, and take it unless it is more than
+        ``tvo.side_hysteresis_mps`` farther from v_d than the unconstrained answer. Safety is unchanged
+        (both answers are free; a boxed-in constrained answer is never taken). A target's memory is
+        dropped once it is past CPA (TCPA <= 0) or no longer reported.
+        """
+        h = self.method.tvo.side_hysteresis_mps
+        ids = targets.ids.tolist()
+        keep = {tid: self._exits[tid] for i, tid in enumerate(ids) if tid in self._exits and tcpa[i] > 0.0}
+        self._exits = keep
+        active = np.asarray(sel.active, dtype=bool)
+        if h <= 0.0 or not active.any():
+            return sel
+        cls_now = exit_class(np.asarray(sel.v_r, dtype=float)[None], obstacles)[0]
+        want = {i: keep[tid] for i, tid in enumerate(ids) if active[i] and tid in keep}
+        if want and any(cls_now[i] != c for i, c in want.items()):
+            cols = np.array(list(want.keys()))
+            vals = np.array(list(want.values()))
+
+            def same_exits(c):
+                ok = np.all(exit_class(c, obstacles)[:, cols] == vals[None, :], axis=1)
+                if candidate_filter is not None:
+                    ok &= np.asarray(candidate_filter(c), dtype=bool).reshape(-1)
+                return ok
+
+            alt = select_velocity(v_d, obstacles, reachable, same_exits)
+            cost = float(np.hypot(*(np.asarray(sel.v_r) - v_d)))
+            alt_cost = float(np.hypot(*(np.asarray(alt.v_r) - v_d)))
+            if not alt.boxed_in and bool(same_exits(np.asarray(alt.v_r, dtype=float)[None])[0]) and (
+                alt_cost <= cost + h
+            ):
+                sel = alt
+                cls_now = exit_class(np.asarray(sel.v_r, dtype=float)[None], obstacles)[0]
+        for i, tid in enumerate(ids):
+            if bool(np.asarray(sel.active)[i]):
+                self._exits[tid] = int(cls_now[i])
+        return sel
 
     # ------------------------------------------------------------------ one control tick
 
