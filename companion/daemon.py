@@ -26,6 +26,7 @@ zero. A failure (exception) exits through the failsafe stop.
 from __future__ import annotations
 
 import argparse
+import json
 import logging
 import math
 import signal
@@ -33,7 +34,7 @@ import sys
 import time
 from collections import deque
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -48,7 +49,7 @@ from companion.daemon_config import DaemonConfig, load_daemon_config
 from companion.failsafe import ENGAGED, FailsafeMachine, Inputs, RiskSummary, State, assess_risk
 from companion.links.ais import AISVesselReceiver, open_ais_link
 from companion.links.mavlink import ROVER_MODES, MavlinkError, MavlinkLink, mav
-from companion.links.mavlink_out import OutputError, RcOverrideOutput, Setpoint, make_output
+from companion.links.mavlink_out import OutputError, Setpoint, make_output
 
 log = logging.getLogger("companion.daemon")
 
@@ -81,6 +82,12 @@ class TickInputs:
 
 @dataclass
 class LoopStats:
+    """Loop counters. Latency = a new GLOBAL_POSITION_INT received -> the tick that used it done (decision
+    made, setpoint out when due), on the daemon clock; the last ``LAT_KEEP`` samples are kept for the
+    median and the 99th percentile."""
+
+    LAT_KEEP = 100_000
+
     ticks: int = 0
     overruns: int = 0
     late_inputs: int = 0
@@ -94,15 +101,42 @@ class LoopStats:
     window_ticks: int = 0
     window_t0_us: int = 0
     rate_hz: float = 0.0
+    lat_samples: deque = field(default_factory=lambda: deque(maxlen=LoopStats.LAT_KEEP))
+    # position received -> the first setpoint sent after it (includes waiting for the setpoint schedule)
+    sp_lat_samples: deque = field(default_factory=lambda: deque(maxlen=LoopStats.LAT_KEEP))
 
     def latency(self, us: int) -> None:
         self.lat_n += 1
         self.lat_sum_us += us
         self.lat_max_us = max(self.lat_max_us, us)
+        self.lat_samples.append(us)
+
+    def setpoint_latency(self, us: int) -> None:
+        self.sp_lat_samples.append(us)
+
+    @staticmethod
+    def _pct_ms(samples, q: float) -> float:
+        if not samples:
+            return float("nan")
+        return float(np.percentile(np.fromiter(samples, dtype=np.int64), q)) / 1000.0
 
     @property
     def lat_mean_ms(self) -> float:
         return self.lat_sum_us / self.lat_n / 1000.0 if self.lat_n else float("nan")
+
+    def lat_percentile_ms(self, q: float) -> float:
+        return self._pct_ms(self.lat_samples, q)
+
+    def sp_lat_percentile_ms(self, q: float) -> float:
+        return self._pct_ms(self.sp_lat_samples, q)
+
+    @property
+    def lat_median_ms(self) -> float:
+        return self.lat_percentile_ms(50.0)
+
+    @property
+    def lat_p99_ms(self) -> float:
+        return self.lat_percentile_ms(99.0)
 
 
 # --------------------------------------------------------------------------- helpers
@@ -116,63 +150,51 @@ def scaled_clock(clock_ns: Callable[[], int], scale: float) -> Callable[[], int]
     return lambda: int((clock_ns() - t0) * scale) // 1000
 
 
-def drain(link: MavlinkLink, max_messages: int = 1000) -> int:
-    """Process every message waiting on the link without blocking; heartbeat when due.
-
-    Adapter: ``MavlinkLink.poll(0.0)`` hands ``timeout=0.0`` to pymavlink's ``recv_match``, which then
-    returns None before reading anything, so a zero-timeout poll never drains the socket. This reads with
-    ``blocking=False, timeout=None`` and dispatches through the link as ``poll`` would.
-    """
-    link.send_heartbeat_if_due()
-    n = 0
-    for _ in range(max_messages):
-        try:
-            msg = link.conn.recv_match(blocking=False)
-        except (OSError, ConnectionError):
-            break
-        if msg is None:
-            break
-        link._dispatch(msg)  # noqa: SLF001 - see the docstring
-        n += 1
-    return n
-
-
-class ConfirmingRcOverride(RcOverrideOutput):
-    """Adapter: ``RcOverrideOutput.check`` compares SERVO_OUTPUT_RAW with the *first* probed PWM only; under
-    SPAE the command moves between the probe and the servo report, so it fails spuriously. Confirm when a
-    SERVO_OUTPUT_RAW received after the probe matches any PWM pair sent before it (recent history); the
-    timeout error stays the base class's."""
-
-    def __init__(self, link, cfg):
-        super().__init__(link, cfg)
-        self._hist: deque[tuple[int, int, int]] = deque(maxlen=256)
-
-    def send(self, sp: Setpoint) -> None:
-        if sp.command is not None:
-            self._hist.append((self.link.clock(), self.pwm(sp.command.left), self.pwm(sp.command.right)))
-        super().send(sp)
-
-    def check(self) -> None:
-        if self.confirmed or self._probe is None:
-            return
-        got = self.link.last.get("SERVO_OUTPUT_RAW")
-        if got is not None and got[0] > self._probe[0]:
-            left = getattr(got[1], f"servo{self.cfg.left_channel}_raw")
-            right = getattr(got[1], f"servo{self.cfg.right_channel}_raw")
-            tol = self.cfg.confirm_tolerance_us
-            if any(t <= got[0] and abs(left - a) <= tol and abs(right - b) <= tol for t, a, b in self._hist):
-                self.confirmed = True
-                log.info("rc_override confirmed: SERVO_OUTPUT_RAW %d/%d follows the overrides", left, right)
-                return
-        super().check()
-
-
 def _dedupe(points: list[tuple[float, float]], tol: float = 0.5) -> list[tuple[float, float]]:
     out: list[tuple[float, float]] = []
     for p in points:
         if not out or math.hypot(p[0] - out[-1][0], p[1] - out[-1][1]) > tol:
             out.append(p)
     return out
+
+
+class DecisionLog:
+    """A tap writing the avoidance decisions as JSON lines (``companion run --decisions FILE``).
+
+    One line per decision: ``t`` (daemon time, s), ``t_ap`` (the autopilot's time, s: GLOBAL_POSITION_INT
+    ``time_boot_ms`` of the position used plus the daemon time since it arrived — with a SITL vehicle that is
+    simulation time, which lets `sitl.mavlink_run` line decisions up with the vehicle's truth), ``state``,
+    guidance ``psi_d``/``u_d`` (from v_d), ``psi_c``/``u_c``, ``boxed``, ``goal``, and per target ``ids``,
+    ``mu``, ``enc``. Flushed about once a second of wall time; a killed daemon leaves whole lines."""
+
+    def __init__(self, path, daemon: Daemon):
+        self.f = open(path, "w", buffering=1 << 16)  # noqa: SIM115 - closed by close()
+        self.daemon = daemon
+        self._flush_wall = time.monotonic()
+
+    def __call__(self, kind: str, t_us: int, rec: Any) -> None:
+        if kind != "decision":
+            return
+        d: Diagnostics = rec
+        link = self.daemon.link
+        t_ap = None
+        got = link.last.get("GLOBAL_POSITION_INT") if link is not None else None
+        if got is not None:
+            t_ap = got[1].time_boot_ms / 1000.0 + (t_us - got[0]) / US
+        vn, ve = d.v_d
+        row = {"t": t_us / US, "t_ap": t_ap, "state": str(self.daemon.fsm.state),
+               "psi_d": math.atan2(ve, vn), "u_d": math.hypot(vn, ve), "psi_c": d.psi_c, "u_c": d.u_c,
+               "boxed": bool(d.boxed_in), "goal": bool(d.goal_reached),
+               "ids": [int(i) for i in d.target_ids.tolist()], "mu": [float(m) for m in d.mu_comp.tolist()],
+               "enc": list(d.encounter)}
+        self.f.write(json.dumps(row) + "\n")
+        now = time.monotonic()
+        if now - self._flush_wall >= 1.0:
+            self._flush_wall = now
+            self.f.flush()
+
+    def close(self) -> None:
+        self.f.close()
 
 
 def encounter_text(enc: str, mmsi: int) -> str:
@@ -239,10 +261,12 @@ class Daemon:
         self._last_pos_rx: int | None = None
         self._last_att_rx: int | None = None
         self._lat_seen_us: int | None = None
+        self._sp_wait_rx: int | None = None  # receive time of the oldest position no setpoint has followed yet
         self._coasting: set[int] = set()
         self._encounters: dict[int, str] = {}
         self._announce = RateLimiter(round(cfg.announce.min_interval_s * US))
         self._stop = False
+        self._run_t0_us = self._run_t1_us = 0
         self._was_commanding = False
         self.exit_reason = ""
 
@@ -278,8 +302,7 @@ class Daemon:
         self.pipeline = Pipeline(self.method, self.boat, route, cfg.pipeline_mode)
         if cfg.route.from_mission:
             self._sync_leg()
-        self.output = (ConfirmingRcOverride(link, cfg.output) if cfg.output.mode == "rc_override"
-                       else make_output(link, cfg.output))
+        self.output = make_output(link, cfg.output)
         self.output.start()
         if cfg.ais_sources.nmea:
             self.ais_link = open_ais_link(cfg.ais, link.origin)
@@ -353,7 +376,7 @@ class Daemon:
     # ------------------------------------------------------------------ inputs
     def poll(self, t_us: int) -> TickInputs:
         link = self.link
-        drain(link)
+        link.poll(0.0)  # everything waiting, without blocking
         own = link.own_state(t_us)
         reports: list[TargetReport] = link.target_reports()
         if not self.cfg.ais_sources.ais_vessel:
@@ -400,6 +423,8 @@ class Daemon:
         inp = self.poll(t)
         pos_rx = inp.own.pos_t_us if inp.own is not None else None
         new_pos = pos_rx is not None and pos_rx != self._lat_seen_us
+        if new_pos and self._sp_wait_rx is None:
+            self._sp_wait_rx = pos_rx
         targets = self._track(t, inp.reports)
         own = inp.own if inp.own is not None and self._finite(inp.own) else None
         engaged_before = self.fsm.state in ENGAGED
@@ -426,6 +451,8 @@ class Daemon:
         if fs.command and not self._was_commanding and self.cfg.output.mode == "rc_override":
             self.pipeline.controller.reset()
         self._was_commanding = fs.command
+        if not fs.command:
+            self._sp_wait_rx = None  # setpoint latency only counts while commanding
         if fs.command and own is not None:
             if self.cfg.output.mode == "rc_override" and tick is None:
                 tick = self.pipeline.step(own, targets)
@@ -503,18 +530,19 @@ class Daemon:
     def _send(self, sp: Setpoint) -> None:
         self.output.send(sp)
         self.stats.setpoints += 1
+        if self._sp_wait_rx is not None:
+            self.stats.setpoint_latency(self.now_us() - self._sp_wait_rx)
+            self._sp_wait_rx = None
         self._tap("setpoint", sp.t_us, sp)
 
     def _neutral_failsafe(self) -> None:
-        """Failsafe stop: 1500 µs / zero velocity (HOLD is the failsafe's action) / zero thrust and rate."""
+        """Failsafe stop: 1500 µs / zero velocity / zero thrust and rate. No HOLD from the output: requesting
+        HOLD is the failsafe machine's action (once per failsafe, and not for a lost GPS fix, which resumes)."""
         o = self.output
         if o is None:
             return
         try:
-            if self.cfg.output.mode == "guided_velocity":
-                o.neutral(hold=False)
-            else:
-                o.neutral()
+            o.neutral(hold=False)
         except OSError as exc:
             log.debug("neutral: %s", exc)
         self.stats.neutrals += 1
@@ -627,7 +655,7 @@ class Daemon:
 
     def run(self, duration_s: float | None = None) -> None:
         """Fixed-rate loop on the daemon clock until ``stop()`` or ``duration_s`` of daemon time."""
-        t0 = self.now_us()
+        t0 = self._run_t0_us = self._run_t1_us = self.now_us()
         end = None if duration_s is None else t0 + round(duration_s * US)
         next_t = t0
         consecutive_errors = 0
@@ -657,7 +685,8 @@ class Daemon:
                 self._neutral_failsafe()
                 if consecutive_errors >= 100:
                     raise
-            self.stats.max_tick_us = max(self.stats.max_tick_us, self.now_us() - now)
+            self._run_t1_us = self.now_us()
+            self.stats.max_tick_us = max(self.stats.max_tick_us, self._run_t1_us - now)
 
     def shutdown(self, failure: bool = False) -> None:
         """Neutral per mode (DESIGN §8): orderly exit releases / stops; a failure stops (1500 µs / zero / HOLD)."""
@@ -687,10 +716,25 @@ class Daemon:
             if link is not None:
                 link.close()
         s = self.stats
+        st = self.stats_dict()
         self.out(f"companion: exit ({self.exit_reason or ('failure' if failure else 'done')}); ticks {s.ticks}, "
-                 f"overruns {s.overruns}, late inputs {s.late_inputs}, errors {s.errors}, setpoints {s.setpoints}, "
-                 f"neutral {s.neutrals}, max tick {s.max_tick_us / 1000:.1f} ms, latency mean "
-                 f"{s.lat_mean_ms:.1f} ms max {s.lat_max_us / 1000:.1f} ms")
+                 f"loop {st['loop_hz']:.1f} Hz, overruns {s.overruns}, late inputs {s.late_inputs}, errors "
+                 f"{s.errors}, setpoints {s.setpoints}, neutral {s.neutrals}, max tick {s.max_tick_us / 1000:.1f} ms, "
+                 f"latency mean {s.lat_mean_ms:.1f} ms median {s.lat_median_ms:.1f} ms p99 {s.lat_p99_ms:.1f} ms "
+                 f"max {s.lat_max_us / 1000:.1f} ms ({s.lat_n} samples)")
+
+    def stats_dict(self) -> dict:
+        """The loop's numbers (daemon time; latency in ms) for ``--stats FILE`` and tools/measure_daemon.py."""
+        s = self.stats
+        span = (self._run_t1_us - self._run_t0_us) / US if self._run_t1_us > self._run_t0_us else 0.0
+        return {"ticks": s.ticks, "run_s": span, "loop_hz": s.ticks / span if span > 0 else float("nan"),
+                "nominal_hz": US / self.dt_us, "overruns": s.overruns, "late_inputs": s.late_inputs,
+                "errors": s.errors, "setpoints": s.setpoints, "neutrals": s.neutrals,
+                "max_tick_ms": s.max_tick_us / 1000.0, "latency_n": s.lat_n, "latency_mean_ms": s.lat_mean_ms,
+                "latency_median_ms": s.lat_median_ms, "latency_p99_ms": s.lat_p99_ms,
+                "latency_max_ms": s.lat_max_us / 1000.0, "setpoint_latency_n": len(s.sp_lat_samples),
+                "setpoint_latency_median_ms": s.sp_lat_percentile_ms(50.0),
+                "setpoint_latency_p99_ms": s.sp_lat_percentile_ms(99.0), "time_scale": self.time_scale}
 
 
 # --------------------------------------------------------------------------- CLI
@@ -706,6 +750,9 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--log-level", default=None, choices=("DEBUG", "INFO", "WARNING", "ERROR"),
                     help="override status.log_level")
     ap.add_argument("--check", action="store_true", help="check the configuration and exit")
+    ap.add_argument("--decisions", metavar="FILE", help="write every avoidance decision as a JSON line to FILE")
+    ap.add_argument("--stats", metavar="FILE", help="write the loop's numbers (rate, overruns, latency median/p99) "
+                    "as JSON to FILE at exit")
     return ap
 
 
@@ -733,6 +780,10 @@ def main(argv: list[str] | None = None) -> int:
 
     signal.signal(signal.SIGTERM, on_signal)
     signal.signal(signal.SIGINT, on_signal)
+    decisions = None
+    if args.decisions:
+        decisions = DecisionLog(args.decisions, daemon)
+        daemon.taps.append(decisions)
     failure = False
     rc = 0
     try:
@@ -749,6 +800,11 @@ def main(argv: list[str] | None = None) -> int:
         failure, rc = True, 1
     finally:
         daemon.shutdown(failure)
+        if decisions is not None:
+            decisions.close()
+        if args.stats:
+            with open(args.stats, "w") as f:
+                json.dump(daemon.stats_dict(), f, indent=1)
     return rc
 
 

@@ -178,6 +178,7 @@ class MavlinkLink:
         self._att: tuple[int, Any] | None = None
         self._targets: deque[TargetReport] = deque(maxlen=1000)
         self._next_hb_us = 0
+        self.received = 0  # messages processed (BAD_DATA not counted)
         self._boot_us = clock()
         from .ais import AISVesselReceiver  # noqa: PLC0415 - the AIS module is optional for this link
 
@@ -213,29 +214,51 @@ class MavlinkLink:
         return ((self.clock() - self._boot_us) // 1000) & 0xFFFFFFFF
 
     # ------------------------------------------------------------------ receiving
-    def poll(self, timeout_s: float = 0.0, until: Callable[[Any], bool] | None = None) -> Any:
-        """Process incoming messages for up to ``timeout_s`` (0: whatever is waiting); heartbeat when due.
-        With ``until``, return the first message it accepts (None on timeout)."""
-        deadline = time.monotonic() + timeout_s
+    def poll(self, timeout_s: float = 0.0, until: Callable[[Any], bool] | None = None,
+             max_messages: int = 1000) -> Any:
+        """Process incoming messages; send our heartbeat when due.
+
+        ``timeout_s = 0`` (the control loop's call): drain what is waiting on the connection without blocking,
+        at most ``max_messages``. ``timeout_s > 0``: keep processing until it has passed, sleeping on the
+        socket (``select``) while nothing arrives. With ``until``, return the first message it accepts (None
+        when none did)."""
+        deadline = time.monotonic() + max(0.0, timeout_s)
         while True:
             self.send_heartbeat_if_due()
-            remaining = deadline - time.monotonic()
-            try:
-                msg = self.conn.recv_match(blocking=remaining > 0, timeout=max(0.0, min(remaining, 0.05)))
-            except (OSError, ConnectionError):
-                msg = None
-            if msg is not None:
+            for _ in range(max_messages):
+                msg = self._recv()
+                if msg is None:
+                    break
                 self._dispatch(msg)
                 if until is not None and until(msg):
                     return msg
-                continue
-            if time.monotonic() >= deadline:
+            remaining = deadline - time.monotonic()
+            if remaining <= 0:
                 return None
+            try:
+                self.conn.select(min(remaining, 0.05))
+            except (OSError, ValueError):
+                time.sleep(min(remaining, 0.01))
+
+    def drain(self, max_messages: int = 1000) -> int:
+        """``poll(0)`` that says how many messages it processed."""
+        n0 = self.received
+        self.poll(0.0, max_messages=max_messages)
+        return self.received - n0
+
+    def _recv(self) -> Any:
+        # blocking=False with timeout=None: pymavlink reads what the socket holds (a timeout of 0 would
+        # make recv_match return before reading anything)
+        try:
+            return self.conn.recv_match(blocking=False)
+        except (OSError, ConnectionError):
+            return None
 
     def _dispatch(self, msg: Any) -> None:
         t = msg.get_type()
         if t == "BAD_DATA":
             return
+        self.received += 1
         now = self.clock()
         self.last[t] = (now, msg)
         if self.on_message is not None:

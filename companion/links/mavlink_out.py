@@ -4,21 +4,27 @@
   ch3 = right, PWM = trim + cmd·(max − trim) (cmd ≥ 0) or trim + cmd·(trim − min). Rover accepts it only
   from its GCS system id (MAV_GCS_SYSID 4.7 / SYSID_MYGCS ≤ 4.6), so overrides are sent with that id as
   source. Cost: ArduPilot then counts the companion as its ground station, which can hide a lost GCS
-  from the GCS failsafe. Rover drops overrides after RC_OVERRIDE_TIME (a dead-man if we die). The first
-  non-neutral override must show up on SERVO_OUTPUT_RAW servo1/servo3, else `OutputError`.
+  from the GCS failsafe. Rover drops overrides after RC_OVERRIDE_TIME (a dead-man if we die). Confirmation:
+  within ``confirm_timeout_s`` of the first non-neutral override, a SERVO_OUTPUT_RAW received after it must
+  show servo1/servo3 at one of the non-neutral PWM pairs sent before that report (the command keeps moving
+  under SPAE, so the report may follow any recent override, not only the first), else `OutputError`.
   Neutral: 1500 µs on both (failsafe stop). Release (orderly exit): 0 on ch1-8 (MAVLink: "0 = release
   this channel back to the RC radio"; UINT16_MAX = ignore; ch9-18 use 0/UINT16_MAX = ignore,
   UINT16_MAX−1 = release — we never touch ch9-18).
 - ``guided_velocity``: SET_POSITION_TARGET_LOCAL_NED, MAV_FRAME_LOCAL_NED, type_mask 3559 (velocity only,
   no yaw: with a yaw Rover drives astern for vx < 0), |v| capped at WP_SPEED read at start.
-  Neutral: zero velocity, then HOLD.
+  Neutral: zero velocity, then HOLD — the mode request once per stop (again only after a setpoint was sent
+  in between), and not at all with ``neutral(hold=False)`` (a failsafe whose state machine asks for HOLD
+  itself, or a stop that must leave the autopilot in GUIDED).
 - ``attitude_target``: SET_ATTITUDE_TARGET, type_mask 131 (body yaw rate + thrust): thrust = u_c / WP_SPEED,
   body_yaw_rate = ψ̇_c + K·wrap(ψ_c − ψ). Neutral: zero thrust and yaw rate.
 """
 
 from __future__ import annotations
 
+import logging
 import math
+from collections import deque
 from dataclasses import dataclass, field
 
 from companion.config import _p, build
@@ -31,6 +37,7 @@ OUTPUT_MODES = ("rc_override", "guided_velocity", "attitude_target")
 TYPE_MASK_VELOCITY = 3559  # ignore position, vz, acceleration, yaw, yaw rate
 TYPE_MASK_YAWRATE_THRUST = 131  # ignore body roll/pitch rate and attitude
 UINT16_MAX = 65535
+log = logging.getLogger("companion.output")
 
 
 class OutputError(MavlinkError):
@@ -73,7 +80,11 @@ class Setpoint:
 
 
 class Output:
-    """Base: ``start()`` once (reads params), ``send(sp)`` every tick, ``neutral()`` / ``release()``."""
+    """Base: ``start()`` once (reads params), ``send(sp)`` every tick, ``neutral()`` / ``release()``.
+
+    ``neutral(hold=True)``: the mode's stop setpoint; ``hold`` lets the modes whose neutral includes a mode
+    change (guided_velocity: HOLD) leave it out. Every mode accepts the argument, so callers need not know
+    which mode they drive."""
 
     mode = ""
     required_mode = ""  # the autopilot mode this output needs (daemon stops when it changes)
@@ -88,7 +99,7 @@ class Output:
     def send(self, sp: Setpoint) -> None:  # pragma: no cover - overridden
         raise NotImplementedError
 
-    def neutral(self) -> None:  # pragma: no cover - overridden
+    def neutral(self, hold: bool = True) -> None:  # pragma: no cover - overridden
         raise NotImplementedError
 
     def release(self) -> None:
@@ -113,7 +124,8 @@ class RcOverrideOutput(Output):
         super().__init__(link, cfg)
         self.gcs_sysid: int | None = None
         self.confirmed = False
-        self._probe: tuple[int, int, int] | None = None  # (t_us sent, left pwm, right pwm)
+        self._probe: tuple[int, int, int] | None = None  # first non-neutral override (t_us sent, left, right)
+        self._sent: deque[tuple[int, int, int]] = deque(maxlen=256)  # non-neutral overrides since the probe
         self.last_pwm = (cfg.pwm_trim, cfg.pwm_trim)
 
     def start(self) -> None:
@@ -152,12 +164,15 @@ class RcOverrideOutput(Output):
         self._override(left, right)
         self.last_pwm = (left, right)
         tol = self.cfg.confirm_tolerance_us
-        if not self.confirmed and self._probe is None and max(abs(left - self.cfg.pwm_trim),
-                                                              abs(right - self.cfg.pwm_trim)) > 2 * tol:
-            self._probe = (self.link.clock(), left, right)
+        if not self.confirmed and max(abs(left - self.cfg.pwm_trim), abs(right - self.cfg.pwm_trim)) > 2 * tol:
+            t = self.link.clock()
+            if self._probe is None:
+                self._probe = (t, left, right)
+            self._sent.append((t, left, right))
         self.check()
 
     def check(self) -> None:
+        """Confirm once a SERVO_OUTPUT_RAW received after the first probe shows a pair sent before it."""
         if self.confirmed or self._probe is None:
             return
         t0, left, right = self._probe
@@ -165,9 +180,13 @@ class RcOverrideOutput(Output):
         tol = self.cfg.confirm_tolerance_us
         s = None
         if got is not None:
-            s = [getattr(got[1], f"servo{i}_raw") for i in (self.cfg.left_channel, self.cfg.right_channel)]
-            if got[0] > t0 and abs(s[0] - left) <= tol and abs(s[1] - right) <= tol:
+            t_rx, msg = got
+            s = [getattr(msg, f"servo{i}_raw") for i in (self.cfg.left_channel, self.cfg.right_channel)]
+            if t_rx > t0 and any(t <= t_rx and abs(s[0] - a) <= tol and abs(s[1] - b) <= tol
+                                 for t, a, b in self._sent):
                 self.confirmed = True
+                self._sent.clear()
+                log.info("rc_override confirmed: SERVO_OUTPUT_RAW %d/%d follows the overrides", s[0], s[1])
                 return
         if self.link.clock() - t0 > self.cfg.confirm_timeout_s * 1e6:
             seen = "no SERVO_OUTPUT_RAW" if s is None else f"last servos {s[0]}/{s[1]}"
@@ -175,7 +194,7 @@ class RcOverrideOutput(Output):
                               f"µs; {seen}). Check MAV_GCS_SYSID={self.gcs_sysid}, mode MANUAL, armed, "
                               "PILOT_STEER_TYPE=1, SERVO1/3_FUNCTION 73/74")
 
-    def neutral(self) -> None:
+    def neutral(self, hold: bool = True) -> None:
         self._override(self.cfg.pwm_trim, self.cfg.pwm_trim)
 
     def release(self) -> None:
@@ -188,6 +207,8 @@ class GuidedVelocityOutput(Output):
     def __init__(self, link: MavlinkLink, cfg: OutputConfig):
         super().__init__(link, cfg)
         self.wp_speed = float("nan")
+        self.hold_requested = False  # HOLD asked since the last setpoint (once per stop)
+        self.holds = 0
 
     def start(self) -> None:
         self.wp_speed = self._wp_speed()
@@ -209,10 +230,16 @@ class GuidedVelocityOutput(Output):
         if sp.v_r is None:
             raise ValueError("guided_velocity needs Setpoint.v_r")
         self._target(*self.velocity(sp.v_r))
+        self.hold_requested = False
 
     def neutral(self, hold: bool = True) -> None:
+        """Zero velocity every call; HOLD (fire and forget: a stop does not wait for the ack) only on the first
+        call of a stop, so a neutral stream at the setpoint rate does not flood the autopilot with mode
+        requests."""
         self._target(0.0, 0.0)
-        if hold:  # fire and forget: a failsafe does not wait for the ack
+        if hold and not self.hold_requested:
+            self.hold_requested = True
+            self.holds += 1
             self.link.mav.command_long_send(self.link.target_system, self.link.target_component,
                                             mav.MAV_CMD_DO_SET_MODE, 0, mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
                                             4, 0, 0, 0, 0, 0)
@@ -245,7 +272,7 @@ class AttitudeTargetOutput(Output):
     def send(self, sp: Setpoint) -> None:
         self._target(*self.thrust_rate(sp))
 
-    def neutral(self) -> None:
+    def neutral(self, hold: bool = True) -> None:
         self._target(0.0, 0.0)
 
 
