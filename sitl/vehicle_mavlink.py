@@ -1,0 +1,316 @@
+"""`VehicleServer`: an ArduPilot-Rover-like MAVLink autopilot around a world (sitl/vehicle_world.py).
+
+The vehicle IS the outside world, so it may read the monotonic clock: it steps the world at a fixed
+``dt`` of simulation time and paces the steps to wall time divided by ``speedup``. Everything it
+reports (rates, timeouts, time_boot_ms) runs on simulation time, as ArduPilot SITL does with a speedup.
+Inbound messages are handled in sitl/vehicle_handlers.py, the autopilot rules in sitl/vehicle_modes.py.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import socket
+import sys
+import time
+from collections.abc import Callable, Sequence
+
+os.environ.setdefault("MAVLINK20", "1")
+from pymavlink import mavutil  # noqa: E402
+
+from companion.core.geometry import ned_to_geodetic  # noqa: E402
+
+from . import vehicle_modes as vm  # noqa: E402
+from .vehicle_handlers import DEFAULT_INTERVAL_S, STREAMED, InboundHandlers, _Endpoint, _Upload  # noqa: E402
+from .vehicle_modes import MissionItem, RoverAutopilot  # noqa: E402
+from .vehicle_world import VesselState, World  # noqa: E402
+
+mav = mavutil.mavlink
+
+
+def client_hint(url: str) -> str:
+    """How a client connects to an endpoint the vehicle opened."""
+    kind, _, rest = url.partition(":")
+    host, _, port = rest.rpartition(":")
+    if kind == "udpout":
+        return (f"{url}: pymavlink/companion 'udpin:{host}:{port}', MAVProxy '--master=udpin:{host}:{port}', "
+                f"MAVSDK 'udpin://0.0.0.0:{port}'")
+    if kind in ("udpin", "udp"):
+        return f"{url}: pymavlink 'udpout:{host}:{port}', MAVSDK 'udpout://{host}:{port}'"
+    if kind == "tcpin":
+        return f"{url}: pymavlink 'tcp:{host}:{port}', MAVSDK 'tcpout://{host}:{port}'"
+    return f"{url}: connect the other end of this link"
+
+
+class VehicleServer(InboundHandlers):
+    """ArduPilot-Rover-like MAVLink autopilot around a `World`.
+
+    ``run(duration)`` paces the steps to the wall clock (``speedup``× faster); ``step()`` advances
+    exactly one ``dt`` and handles whatever arrived, for callers that pace it themselves.
+    """
+
+    sysid = 1
+    compid = 1
+
+    def __init__(self, world: World, endpoints: Sequence[str], *, speedup: float = 1.0, dt: float = 0.02,
+                 legacy: bool = False, ais_udp: Sequence[tuple[str, int]] = (), print_state_s: float = 0.0,
+                 out: Callable[[str], None] | None = None):
+        if speedup <= 0 or dt <= 0:
+            raise ValueError("speedup and dt must be > 0")
+        self.world = world
+        self.urls = list(endpoints)
+        self.speedup, self.dt, self.legacy = float(speedup), float(dt), bool(legacy)
+        self.ap = RoverAutopilot(params=vm.default_params(world.wp_speed, legacy=legacy))
+        self.t = 0.0  # simulation time, s
+        self.endpoints: list[_Endpoint] = []
+        self.intervals: dict[int, float] = {}  # msg id -> s (<= 0: off)
+        self._next_send: dict[int, float] = {}
+        self._next_hb = 0.0
+        self._upload: _Upload | None = None
+        self._ais_static_next: dict[int, float] = {}
+        self.ais_udp = list(ais_udp)
+        self._ais_sock: socket.socket | None = None
+        self.print_state_s = float(print_state_s)
+        self._next_print = 0.0
+        self._out = out or (lambda s: print(s, flush=True))
+        self._stop = False
+        self.lagging = 0  # times the loop fell > 0.5 s behind the wall clock
+        self.boot_wall = time.monotonic()
+        self.counts: dict[str, int] = {}
+        for mid in STREAMED:
+            self.intervals[mid] = DEFAULT_INTERVAL_S
+        route = list(world.route())
+        if route:
+            self.ap.set_mission([self._home()] + [self._waypoint(i + 1, n, e) for i, (n, e) in enumerate(route)])
+
+    def _home(self) -> MissionItem:
+        lat, lon, _h = self.world.origin
+        return MissionItem(0, mav.MAV_FRAME_GLOBAL, vm.MAV_CMD_NAV_WAYPOINT, int(round(lat * 1e7)),
+                           int(round(lon * 1e7)), 0.0)
+
+    def _waypoint(self, seq: int, n: float, e: float) -> MissionItem:
+        lat, lon = ned_to_geodetic(n, e, self.world.origin)
+        return MissionItem(seq, mav.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, vm.MAV_CMD_NAV_WAYPOINT,
+                           int(round(float(lat) * 1e7)), int(round(float(lon) * 1e7)), 0.0, ned=(n, e))
+
+    # ------------------------------------------------------------------ lifecycle
+    def open(self) -> None:
+        for url in self.urls:
+            conn = mavutil.mavlink_connection(url, source_system=self.sysid, source_component=self.compid,
+                                              autoreconnect=True)
+            self.endpoints.append(_Endpoint(url, conn))
+        if self.ais_udp:
+            self._ais_sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+
+    def close(self) -> None:
+        for ep in self.endpoints:
+            try:
+                ep.conn.close()
+            except OSError:
+                pass
+        self.endpoints.clear()
+        if self._ais_sock is not None:
+            self._ais_sock.close()
+            self._ais_sock = None
+
+    def stop(self) -> None:
+        self._stop = True
+
+    def banner(self) -> list[str]:
+        lat, lon, _h = self.world.origin
+        lines = [f"sitl vehicle: ArduPilot-Rover-like boat at {lat:.7f}, {lon:.7f}; sysid {self.sysid}, "
+                 f"speedup {self.speedup:g}, dt {self.dt:g} s{' (legacy firmware)' if self.legacy else ''}"]
+        lines += ["  MAVLink " + client_hint(u) for u in self.urls]
+        lines += [f"  AIS NMEA !AIVDM over UDP to {h}:{p}" for h, p in self.ais_udp]
+        return lines
+
+    def run(self, duration: float | None = None) -> None:
+        """Run until ``duration`` simulated seconds (None: until stop() / SIGTERM / SIGINT)."""
+        wall0 = time.monotonic()
+        n0 = 0
+        n = 0
+        while not self._stop and (duration is None or self.t < duration - 1e-9):
+            due = wall0 + (n - n0 + 1) * self.dt / self.speedup
+            now = time.monotonic()
+            if now < due:
+                self.poll()
+                time.sleep(min(due - now, 0.002))
+                continue
+            if now - due > 0.5:  # fell behind (machine busy or speedup too high): drop the lost wall time
+                if not self.lagging:
+                    print(f"sitl vehicle: cannot keep up with speedup {self.speedup:g} at t = {self.t:.1f} s; "
+                          "running slower", file=sys.stderr, flush=True)
+                self.lagging += 1
+                wall0, n0 = now, n
+            self.step()
+            n += 1
+
+    # ------------------------------------------------------------------ stepping
+    def step(self) -> None:
+        self.poll()
+        self._service_upload()
+        s = self.world.truth()
+        left, right = self.ap.step(self.t, s)
+        self.world.step(left, right, self.dt)
+        self.t += self.dt
+        self._telemetry()
+        self._ais()
+        if self.print_state_s > 0 and self.t >= self._next_print - 1e-9:
+            self._next_print = self.t + self.print_state_s
+            self._out(json.dumps(self.state()))
+
+    def state(self) -> dict:
+        s = self.world.truth()
+        lat, lon = ned_to_geodetic(s.x, s.y, self.world.origin)
+        return {"t": round(self.t, 4), "lat": float(lat), "lon": float(lon), "x": s.x, "y": s.y,
+                "vn": s.vn, "ve": s.ve, "psi_deg": math.degrees(s.psi), "r": s.r,
+                "mode": vm.MODE_NAMES.get(self.ap.mode, str(self.ap.mode)), "armed": self.ap.armed,
+                "cmd": list(self.ap.cmd), "servo": list(self.ap.servo_pwm())}
+
+    def poll(self) -> int:
+        n = 0
+        for ep in self.endpoints:
+            for _ in range(200):
+                try:
+                    msg = ep.conn.recv_match(blocking=False)
+                except (OSError, ConnectionError):
+                    break
+                if msg is None:
+                    break
+                n += 1
+                ep.last_rx = time.monotonic()
+                self._handle(ep, msg)
+        return n
+
+    # ------------------------------------------------------------------ sending
+    def _broadcast(self, name: str, *args, **kw) -> None:
+        for ep in self.endpoints:
+            self._send(ep, name, *args, **kw)
+
+    def _send(self, ep: _Endpoint, name: str, *args, **kw) -> None:
+        try:
+            getattr(ep.conn.mav, name + "_send")(*args, **kw)
+        except (OSError, ConnectionError):
+            pass
+
+    @property
+    def boot_ms(self) -> int:
+        return int(self.t * 1000) & 0xFFFFFFFF
+
+    def _telemetry(self) -> None:
+        if self.t >= self._next_hb - 1e-9:
+            self._next_hb = self.t + 1.0
+            self._broadcast_message(mav.MAVLINK_MSG_ID_HEARTBEAT)
+        for mid, interval in self.intervals.items():
+            if interval <= 0:
+                continue
+            if self.t >= self._next_send.get(mid, 0.0) - 1e-9:
+                nxt = self._next_send.get(mid, 0.0) + interval
+                self._next_send[mid] = nxt if nxt > self.t else self.t + interval
+                self._broadcast_message(mid)
+        for sev, text in self.ap.texts:
+            self._broadcast("statustext", sev, text.encode()[:50])
+        self.ap.texts.clear()
+        for seq in self.ap.reached:
+            self._broadcast("mission_item_reached", seq)
+            self._broadcast_message(mav.MAVLINK_MSG_ID_MISSION_CURRENT)
+        self.ap.reached.clear()
+
+    def _broadcast_message(self, mid: int) -> None:
+        for ep in self.endpoints:
+            self._send_message(ep, mid)
+
+    def _send_message(self, ep: _Endpoint, mid: int) -> bool:
+        ap, s = self.ap, self.world.truth()
+        lat, lon = ned_to_geodetic(s.x, s.y, self.world.origin)
+        alt_mm = int(round(self.world.origin[2] * 1000))
+        lat_i, lon_i = int(round(float(lat) * 1e7)), int(round(float(lon) * 1e7))
+        hdg_cd = int(round(math.degrees(s.psi) * 100)) % 36000
+        sog = math.hypot(s.vn, s.ve)
+        if mid == mav.MAVLINK_MSG_ID_HEARTBEAT:
+            base = mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+            if ap.armed:
+                base |= mav.MAV_MODE_FLAG_SAFETY_ARMED
+            if ap.mode == vm.MANUAL:
+                base |= mav.MAV_MODE_FLAG_MANUAL_INPUT_ENABLED
+            elif ap.mode in (vm.GUIDED, vm.AUTO):
+                base |= mav.MAV_MODE_FLAG_GUIDED_ENABLED | mav.MAV_MODE_FLAG_STABILIZE_ENABLED
+                if ap.mode == vm.AUTO:
+                    base |= mav.MAV_MODE_FLAG_AUTO_ENABLED
+            status = mav.MAV_STATE_ACTIVE if ap.armed else mav.MAV_STATE_STANDBY
+            self._send(ep, "heartbeat", mav.MAV_TYPE_SURFACE_BOAT, mav.MAV_AUTOPILOT_ARDUPILOTMEGA, base, ap.mode,
+                       status)
+        elif mid == mav.MAVLINK_MSG_ID_GLOBAL_POSITION_INT:
+            self._send(ep, "global_position_int", self.boot_ms, lat_i, lon_i, alt_mm, 0,
+                       int(round(s.vn * 100)), int(round(s.ve * 100)), 0, hdg_cd)
+        elif mid == mav.MAVLINK_MSG_ID_ATTITUDE:
+            self._send(ep, "attitude", self.boot_ms, 0.0, 0.0, s.psi, 0.0, 0.0, s.r)
+        elif mid == mav.MAVLINK_MSG_ID_GPS_RAW_INT:
+            cog = int(round(math.degrees(math.atan2(s.ve, s.vn)) * 100)) % 36000 if sog > 0.05 else 65535
+            self._send(ep, "gps_raw_int", int(self.t * 1e6), mav.GPS_FIX_TYPE_3D_FIX, lat_i, lon_i, alt_mm,
+                       80, 120, int(round(sog * 100)), cog, 12)
+        elif mid == mav.MAVLINK_MSG_ID_SYS_STATUS:
+            sensors = (mav.MAV_SYS_STATUS_SENSOR_3D_GYRO | mav.MAV_SYS_STATUS_SENSOR_3D_ACCEL
+                       | mav.MAV_SYS_STATUS_SENSOR_3D_MAG | mav.MAV_SYS_STATUS_SENSOR_GPS
+                       | mav.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS | mav.MAV_SYS_STATUS_AHRS)
+            self._send(ep, "sys_status", sensors, sensors, sensors, 100, 12600, -1, -1, 0, 0, 0, 0, 0, 0)
+        elif mid == mav.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW:
+            left, right = ap.servo_pwm()
+            self._send(ep, "servo_output_raw", int(self.t * 1e6) & 0xFFFFFFFF, 0, left, 0, right, 0, 0, 0, 0, 0)
+        elif mid == mav.MAVLINK_MSG_ID_RC_CHANNELS:
+            ch = [ap.rc_in(i, self.t) for i in range(1, 17)] + [0, 0]
+            self._send(ep, "rc_channels", self.boot_ms, 16, *ch, 255)
+        elif mid == mav.MAVLINK_MSG_ID_MISSION_CURRENT:
+            total = max(len(ap.mission) - 1, 0)
+            state = (mav.MISSION_STATE_NO_MISSION if total == 0 else mav.MISSION_STATE_COMPLETE if ap.mission_done
+                     else mav.MISSION_STATE_ACTIVE if ap.mode == vm.AUTO else mav.MISSION_STATE_NOT_STARTED)
+            self._send(ep, "mission_current", ap.mission_current, total, state, 1 if ap.mode == vm.AUTO else 2)
+        elif mid == mav.MAVLINK_MSG_ID_AUTOPILOT_VERSION:
+            caps = (mav.MAV_PROTOCOL_CAPABILITY_MAVLINK2 | mav.MAV_PROTOCOL_CAPABILITY_MISSION_INT
+                    | mav.MAV_PROTOCOL_CAPABILITY_COMMAND_INT | mav.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT
+                    | mav.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED
+                    | mav.MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET | mav.MAV_PROTOCOL_CAPABILITY_MISSION_FLOAT)
+            version = (4 << 24) | ((6 if self.legacy else 7) << 16) | (0 << 8) | mav.FIRMWARE_VERSION_TYPE_OFFICIAL
+            self._send(ep, "autopilot_version", caps, version, 0, 0, 0, [0] * 8, [0] * 8, [0] * 8, 0, 0, 0x5A11)
+        elif mid == mav.MAVLINK_MSG_ID_HOME_POSITION:
+            self._send(ep, "home_position", int(round(self.world.origin[0] * 1e7)),
+                       int(round(self.world.origin[1] * 1e7)), alt_mm, 0, 0, 0, [1, 0, 0, 0], 0, 0, 0)
+        else:
+            return False
+        return True
+
+    # ------------------------------------------------------------------ AIS
+    def _ais(self) -> None:
+        for v in self.world.ais_reports():
+            self._send_ais(v)
+
+    def _send_ais(self, v: VesselState) -> None:
+        from . import ais_encode
+
+        lat, lon = ned_to_geodetic(v.x, v.y, self.world.origin)
+        lat, lon = float(lat), float(lon)
+        fields = ais_encode.ais_vessel_fields(v.mmsi, lat, lon, v.sog, v.cog, v.heading, v.nav_status,
+                                              dims=v.dims, name=v.name, callsign=v.callsign)
+        msg = mav.MAVLink_ais_vessel_message(**fields)
+        for ep in self.endpoints:
+            try:
+                ep.conn.mav.send(msg)
+            except (OSError, ConnectionError):
+                pass
+        if self._ais_sock is None:
+            return
+        class_b = v.ais_class.upper() == "B"
+        sentences = ais_encode.position_report_sentences(v.mmsi, lat, lon, v.sog, v.cog, v.heading,
+                                                         v.nav_status, 18 if class_b else 1)
+        if self.t >= self._ais_static_next.get(v.mmsi, 0.0):
+            self._ais_static_next[v.mmsi] = self.t + 360.0
+            a, b, c, d = v.dims or (0.0, 0.0, 0.0, 0.0)
+            sentences += ais_encode.static_report_sentences(v.mmsi, v.name, a, b, c, d, 24 if class_b else 5,
+                                                            callsign=v.callsign)
+        data = "".join(s + "\r\n" for s in sentences).encode("ascii")
+        for addr in self.ais_udp:
+            try:
+                self._ais_sock.sendto(data, addr)
+            except OSError:
+                pass
