@@ -88,13 +88,14 @@ class Controller:
 
     def _latch(self, own: OwnState) -> None:
         """Take a new sample only when its time stamp changed (slow sensors are held)."""
+        isfinite = math.isfinite
         if own.pos_t_us is None or own.pos_t_us != self._pos_key:
-            if all(math.isfinite(q) for q in (own.x, own.y, own.vn, own.ve)):
+            if isfinite(own.x) and isfinite(own.y) and isfinite(own.vn) and isfinite(own.ve):
                 self._pos = (own.x, own.y, own.vn, own.ve)
                 self._pos_t = own.t_us if own.pos_t_us is None else own.pos_t_us
             self._pos_key = own.pos_t_us
         if own.att_t_us is None or own.att_t_us != self._att_key:
-            if math.isfinite(own.psi):
+            if isfinite(own.psi):
                 self._att = (own.psi, own.r)
                 self._att_t = own.t_us if own.att_t_us is None else own.att_t_us
             self._att_key = own.att_t_us
@@ -152,18 +153,22 @@ class Controller:
             u_c, psi_c = self.shaper.u, self.shaper.psi  # hold the last reference
         u_s, psi_s = self.shaper.step(u_c, psi_c, dt)
         psi_h, x_h, y_h = self.held_inputs(t_us)
-        _, vn_h, ve_h = self.held_rates(0.0)
-        r_in = r_meas if math.isfinite(r_meas) else 0.0
-        _, d1, d2 = self.diff.update([psi_s, u_s, psi_h, x_h, y_h, vn_h, ve_h, r_in], dt)
-        psi_c_dot, u_c_dot = float(d1[0]), float(d1[1])
-        psi_c_ddot = float(d2[0])
-        r = r_meas if math.isfinite(r_meas) else float(d1[2])
+        r_ok = math.isfinite(r_meas)
+        r_in = r_meas if r_ok else 0.0
+        # KNOWN BUG, kept so results stay bit-identical (to be fixed on its own): the code this replaces read
+        # `_, vn_h, ve_h = self.held_rates(0.0)`, and held_rates returns (vn, ve, r), so the vn channel is fed
+        # ve and the ve channel r (r_in). The intended input is [..., vn, ve, r_in].
+        vn_h, ve_h = ve, r_in
+        d1, d2 = self.diff.update_rates([psi_s, u_s, psi_h, x_h, y_h, vn_h, ve_h, r_in], dt)
+        psi_c_dot, u_c_dot = d1[0], d1[1]
+        psi_c_ddot = d2[0]
+        r = r_meas if r_ok else d1[2]
         if self.accel_from_rates:
-            xdd, ydd = float(d1[5]), float(d1[6])
-            psi_ddot = float(d1[7]) if math.isfinite(r_meas) else float(d2[2])
+            xdd, ydd = d1[5], d1[6]
+            psi_ddot = d1[7] if r_ok else d2[2]
         else:
-            xdd, ydd = float(d2[3]), float(d2[4])
-            psi_ddot = float(d2[2])
+            xdd, ydd = d2[3], d2[4]
+            psi_ddot = d2[2]
         u_dot = c * xdd + s * ydd + r * (-s * vn + c * ve)
 
         e_u = u - u_s

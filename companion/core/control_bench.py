@@ -47,12 +47,31 @@ def bench_control(ticks: int = 5000, seed: int = 0, method: str = "paper", boat:
         ctl.step(t_us, own, 0.5, psi_c)
         times[i] = time.perf_counter_ns() - t0
     us = times / 1e3
-    return {
+    out = {
         "ticks": ticks,
         "median_us": float(np.median(us)),
         "p99_us": float(np.percentile(us, 99)),
         "mean_us": float(np.mean(us)),
     }
+    out.update(_bench_parts(ctl, ticks))
+    return out
+
+
+def _median_us(fn, n: int) -> float:
+    t = np.empty(n)
+    for i in range(n):
+        t0 = time.perf_counter_ns()
+        fn()
+        t[i] = time.perf_counter_ns() - t0
+    return float(np.median(t) / 1e3)
+
+
+def _bench_parts(ctl: Controller, ticks: int) -> dict:
+    """Median (µs) of the differentiator update alone (8 channels, the controller's own instance)."""
+    n = max(100, min(ticks, 5000))
+    y = [0.1] * ctl.diff.n
+    dt = ctl.dt_nominal
+    return {"diff_update_median_us": _median_us(lambda: ctl.diff.update_rates(y, dt), n)}
 
 
 if __name__ == "__main__":  # pragma: no cover
