@@ -63,7 +63,13 @@ def damping_force(h: HullConfig, nu_r: np.ndarray) -> np.ndarray:
 
 
 class Plant:
-    """Eqs 16-17 with state η = [x, y, ψ] (ψ wrapped after each step) and ν = [u, v, r] over ground."""
+    """Eqs 16-17 with state η = [x, y, ψ] (ψ wrapped after each step) and ν = [u, v, r] over ground.
+
+    ``eta`` and ``nu`` are numpy arrays (read at the start of every step, so they may be set from outside);
+    the integration itself runs on Python floats (``_advance``): on 3-element states numpy's per-call
+    overhead is most of the cost. ``_rhs`` is the reference right-hand side; ``_advance`` is the same
+    arithmetic, operation for operation, hand-unrolled (tests/test_sim_equivalence.py checks it bit for bit).
+    """
 
     max_step = 0.01  # s, RK4 sub-step bound
 
@@ -75,7 +81,26 @@ class Plant:
         self.eta = np.array(eta0, dtype=float)
         self.eta[2] = wrap(self.eta[2])
         self.nu = np.array(nu0, dtype=float)
-        self.nu_dot = np.zeros(3)
+        self._nu_dot = np.zeros(3)
+        self._nu_dot_args = None  # (e, n, tau, vc) of the last step: ν̇ there is computed when asked for
+        h = hull
+        m = float(h.mass_kg)
+        # hull constants as floats, grouped exactly as _rhs evaluates them (left to right)
+        self._k = (-m, m * h.xg_m, m, float(h.y_vdot), float(h.x_udot), float(h.x_u), float(h.x_uu),
+                   float(h.y_v), float(h.y_vv), float(h.n_r), float(h.n_rr))
+
+    @property
+    def nu_dot(self) -> np.ndarray:
+        """ν̇ at the end of the last step (inputs of that step held), m/s², rad/s²."""
+        if self._nu_dot_args is not None:
+            self._nu_dot = np.array(self._rhs(*self._nu_dot_args)[1])
+            self._nu_dot_args = None
+        return self._nu_dot
+
+    @nu_dot.setter
+    def nu_dot(self, value) -> None:
+        self._nu_dot = np.asarray(value, dtype=float)
+        self._nu_dot_args = None
 
     def derivatives(self, eta, nu, tau, vc_ne):
         """(η̇, ν̇) at a state (arrays), inputs held; same equations as ``_rhs``."""
@@ -110,32 +135,71 @@ class Plant:
 
     def step(self, tau, dt: float, current_ne=(0.0, 0.0), tau_env=(0.0, 0.0, 0.0)) -> None:
         """Advance dt (RK4, sub-steps ≤ max_step) under body force τ + τ_env and NED current."""
-        tau_t = (
+        self._advance(
             float(tau[0]) + float(tau_env[0]),
             float(tau[1]) + float(tau_env[1]),
             float(tau[2]) + float(tau_env[2]),
+            float(current_ne[0]),
+            float(current_ne[1]),
+            dt,
         )
-        vc = (float(current_ne[0]), float(current_ne[1]))
+
+    def _advance(self, t0: float, t1: float, t2: float, vc0: float, vc1: float, dt: float) -> None:
+        """RK4 of ``_rhs`` on floats, unrolled; total body force (t0, t1, t2), NED current (vc0, vc1).
+
+        The x, y stage values of classic RK4 are never used (the RHS depends on ψ and ν only), so only
+        ψ, u, v, r are staged. Every other operation is the one ``_rhs``/the reference loop performs, in
+        the same order, so the result is identical to the last bit.
+        """
+        neg_m, mxg, m, yvd, xud, xu, xuu, yv, yvv, nr, nrr = self._k
+        m0, m1, m2, m3, m4, m5, m6, m7, m8 = self._mi
+        cos, sin = math.cos, math.sin
         k = max(1, math.ceil(dt / self.max_step - 1e-9))
         h = dt / k
-        e = tuple(float(q) for q in self.eta)
-        n = tuple(float(q) for q in self.nu)
-        f = self._rhs
+        hh = 0.5 * h
+        w = h / 6.0
+        x, y, psi = self.eta.tolist()
+        u, v, r = self.nu.tolist()
         for _ in range(k):
-            e1, n1 = f(e, n, tau_t, vc)
-            e2, n2 = f(_axpy(e, 0.5 * h, e1), _axpy(n, 0.5 * h, n1), tau_t, vc)
-            e3, n3 = f(_axpy(e, 0.5 * h, e2), _axpy(n, 0.5 * h, n2), tau_t, vc)
-            e4, n4 = f(_axpy(e, h, e3), _axpy(n, h, n3), tau_t, vc)
-            w = h / 6.0
-            e = tuple(e[i] + w * (e1[i] + 2.0 * e2[i] + 2.0 * e3[i] + e4[i]) for i in range(3))
-            n = tuple(n[i] + w * (n1[i] + 2.0 * n2[i] + 2.0 * n3[i] + n4[i]) for i in range(3))
-        self.eta = np.array([e[0], e[1], wrap(e[2])])
-        self.nu = np.array(n)
-        self.nu_dot = np.array(f(e, n, tau_t, vc)[1])
-
-
-def _axpy(x, a, y):
-    return (x[0] + a * y[0], x[1] + a * y[1], x[2] + a * y[2])
+            # four stages; each: ψ̇ = r, ẋ = c u − s v, ẏ = s u + c v, ν̇ from _rhs
+            sp, su, sv, sr = psi, u, v, r
+            acc = []
+            for stage in range(4):
+                c, s = cos(sp), sin(sp)
+                vcx = c * vc0 + s * vc1
+                vcy = -s * vc0 + c * vc1
+                ur = su - vcx
+                vr = sv - vcy
+                cx = neg_m * sr * vr - mxg * sr * sr + yvd * vr * sr
+                cy = m * sr * ur - xud * ur * sr
+                cn = mxg * sr * ur - yvd * vr * ur + xud * ur * vr
+                dx = -(xu * ur + xuu * abs(ur) * ur)
+                dy = -(yv * vr + yvv * abs(vr) * vr)
+                dn = -(nr * sr + nrr * abs(sr) * sr)
+                b0 = t0 - cx - dx
+                b1 = t1 - cy - dy
+                b2 = t2 - cn - dn
+                a0 = m0 * b0 + m1 * b1 + m2 * b2 + sr * vcy
+                a1 = m3 * b0 + m4 * b1 + m5 * b2 - sr * vcx
+                a2 = m6 * b0 + m7 * b1 + m8 * b2
+                acc.append((c * su - s * sv, s * su + c * sv, sr, a0, a1, a2))
+                if stage < 3:
+                    f = h if stage == 2 else hh
+                    sp = psi + f * sr
+                    su = u + f * a0
+                    sv = v + f * a1
+                    sr = r + f * a2
+            (e10, e11, e12, n10, n11, n12), (e20, e21, e22, n20, n21, n22), \
+                (e30, e31, e32, n30, n31, n32), (e40, e41, e42, n40, n41, n42) = acc
+            x = x + w * (e10 + 2.0 * e20 + 2.0 * e30 + e40)
+            y = y + w * (e11 + 2.0 * e21 + 2.0 * e31 + e41)
+            psi = psi + w * (e12 + 2.0 * e22 + 2.0 * e32 + e42)
+            u = u + w * (n10 + 2.0 * n20 + 2.0 * n30 + n40)
+            v = v + w * (n11 + 2.0 * n21 + 2.0 * n31 + n41)
+            r = r + w * (n12 + 2.0 * n22 + 2.0 * n32 + n42)
+        self.eta = np.array((x, y, wrap(psi)))
+        self.nu = np.array((u, v, r))
+        self._nu_dot_args = ((x, y, psi), (u, v, r), (t0, t1, t2), (vc0, vc1))
 
 
 class SimBoat:
@@ -145,11 +209,27 @@ class SimBoat:
         self.profile = profile
         self.thrusters = Thrusters(profile.thrusters)
         self.plant = Plant(profile.hull, eta0, nu0)
+        self._l = float(profile.thrusters.y_offset_m)
 
     def step(self, cmd_left: float, cmd_right: float, dt: float, current_ne=(0.0, 0.0), tau_env=(0.0, 0.0, 0.0)):
         """Advance dt: thrusters first (their end-of-step thrust held over the plant step)."""
         t_l, t_r = self.thrusters.step(cmd_left, cmd_right, dt)
-        self.plant.step(self.thrusters.tau(t_l, t_r), dt, current_ne, tau_env)
+        # τ = Thrusters.tau(t_l, t_r) = [T_L + T_R, 0, (T_L − T_R)·l], added to τ_env as Plant.step does
+        self.plant._advance(
+            (t_l + t_r) + float(tau_env[0]),
+            0.0 + float(tau_env[1]),
+            (t_l - t_r) * self._l + float(tau_env[2]),
+            float(current_ne[0]),
+            float(current_ne[1]),
+            dt,
+        )
+
+    def state(self) -> tuple[float, float, float, float, float, float]:
+        """(x, y, ψ, vn, ve, r) as floats: position, heading, velocity over ground (NED) and yaw rate."""
+        x, y, psi = self.plant.eta.tolist()
+        u, v, r = self.plant.nu.tolist()
+        c, s = math.cos(psi), math.sin(psi)
+        return x, y, psi, c * u - s * v, s * u + c * v, r
 
     @property
     def eta(self) -> np.ndarray:

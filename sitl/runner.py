@@ -114,22 +114,34 @@ def run_lockstep(
     goal_time = float("nan")
     k_log = 0
     step = 0
+    # the loop below is the hot path: bound methods and constants hoisted, floats instead of tiny arrays
+    sensors, traffic, environment = world.sensors, world.traffic, world.environment
+    observe, own_state = sensors.observe, sensors.own_state
+    traffic_reports, traffic_step = traffic.reports, traffic.step
+    tracker_report = tracker.report
+    avoidance_due, pipeline_step = pipeline.avoidance_due, pipeline.step
+    boat_state, boat_step = boat.state, boat.step
+    no_targets = TargetSet.empty()  # between avoidance ticks the pipeline does not look at the targets
+    env_on = environment.cfg.enabled
+    zero_current, zero_tau = (0.0, 0.0), (0.0, 0.0, 0.0)  # what a disabled Environment returns, as tuples
+    stop = stop_at_goal and not scenario.route_loop
     for step in range(n_steps + 1):
         t_us = step * dt_us
-        world.sensors.observe(t_us, boat.p, boat.v_ground, boat.psi, boat.r)
-        own = world.sensors.own_state(t_us)
-        for rep in world.traffic.reports(t_us):
-            tracker.report(rep)
+        x, y, psi, vn, ve, r = boat_state()
+        observe(t_us, (x, y), (vn, ve), psi, r)
+        own = own_state(t_us)
+        for rep in traffic_reports(t_us):
+            tracker_report(rep)
         if own is not None:
-            due = pipeline.avoidance_due(t_us)
+            due = avoidance_due(t_us)
             if due:
                 tracker.drop_stale(t_us)
-            targets = tracker.predict(t_us) if due else TargetSet.empty()
-            tick = pipeline.step(own, targets)
+            targets = tracker.predict(t_us) if due else no_targets
+            tick = pipeline_step(own, targets)
             command = tick.command
             u_c, psi_c = tick.u_c, tick.psi_c
-            d = tick.diagnostics
             if due:
+                d = tick.diagnostics
                 boxed = d.boxed_in
                 mu_row[:] = np.nan
                 for tid, mu in zip(d.target_ids.tolist(), d.mu_comp.tolist(), strict=True):
@@ -140,16 +152,20 @@ def run_lockstep(
                     goal_time = t_us / US
         if step % log_every == 0:
             g = pipeline.last_guidance
-            L.record(k_log, t_us / US, boat, world.traffic.states(), g, u_c, psi_c, mu_row, command, boxed)
+            L.record(k_log, t_us / US, boat, traffic.states(), g, u_c, psi_c, mu_row, command, boxed)
             k_log += 1
-        if not math.isnan(goal_time) and stop_at_goal and not scenario.route_loop:
+        if stop and not math.isnan(goal_time):
             break
         if progress is not None and step % 1000 == 0:
             progress(t_us / US)
-        world.environment.step(dt)
-        tau_env = world.environment.tau_env(boat.psi, boat.nu)
-        boat.step(command.left, command.right, dt, world.environment.current_ne(), tau_env)
-        world.traffic.step(t_us, dt, boat.p, boat.v_ground, boat.psi)
+        if env_on:
+            environment.step(dt)
+            tau_env = environment.tau_env(psi, boat.nu)
+            boat_step(command.left, command.right, dt, environment.current_ne(), tau_env)
+        else:
+            boat_step(command.left, command.right, dt, zero_current, zero_tau)
+        x, y, psi, vn, ve, _ = boat_state()
+        traffic_step(t_us, dt, np.array((x, y)), np.array((vn, ve)), psi)
 
     sim_time = step * dt
     return L.to_runlog(

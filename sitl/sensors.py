@@ -83,23 +83,33 @@ class _Channel:
         self.next_us = round(phase_s * US)
         self.sigmas = sigmas
         self.rng = rng
-        self.pending: deque[tuple[int, int, np.ndarray]] = deque()  # (deliver_us, sample_us, values)
-        self.latest: tuple[int, np.ndarray] | None = None  # (sample_us, values)
+        self.pending: deque[tuple[int, int, list[float]]] = deque()  # (deliver_us, sample_us, values)
+        self.latest: tuple[int, list[float]] | None = None  # (sample_us, values)
         self.samples = 0
 
-    def observe(self, t_us: int, truth: np.ndarray) -> None:
+    def due(self, t_us: int) -> bool:
+        """True when a sample is taken at ``t_us`` (advances the sampling grid: call once per step)."""
         if not self.every_step:
             if t_us < self.next_us:
-                return
+                return False
             # next grid point strictly after t_us (skips grid points the sim step jumped over)
             self.next_us += self.period_us * ((t_us - self.next_us) // self.period_us + 1)
+        return True
+
+    def take(self, t_us: int, truth: np.ndarray) -> None:
+        """Record a sample of ``truth`` at ``t_us`` (after ``due`` said so): noise added, delivery queued."""
         noise = self.rng.standard_normal(truth.shape) * self.sigmas
-        self.pending.append((t_us + self.latency_us, t_us, truth + noise))
+        self.pending.append((t_us + self.latency_us, t_us, (truth + noise).tolist()))
         self.samples += 1
 
-    def deliver(self, t_us: int) -> tuple[int, np.ndarray] | None:
-        while self.pending and self.pending[0][0] <= t_us:
-            _, sample_us, values = self.pending.popleft()
+    def observe(self, t_us: int, truth: np.ndarray) -> None:
+        if self.due(t_us):
+            self.take(t_us, truth)
+
+    def deliver(self, t_us: int) -> tuple[int, list[float]] | None:
+        pending = self.pending
+        while pending and pending[0][0] <= t_us:
+            _, sample_us, values = pending.popleft()
             self.latest = (sample_us, values)
         return self.latest
 
@@ -128,8 +138,10 @@ class SensorModel:
     def observe(self, t_us: int, p, v_ground, psi: float, r: float) -> None:
         """Feed the true state at sim time ``t_us`` (call every sim step, times non-decreasing)."""
         t_us = int(t_us)
-        self._gnss.observe(t_us, np.array([p[0], p[1], v_ground[0], v_ground[1]], dtype=float))
-        self._att.observe(t_us, np.array([psi, r], dtype=float))
+        if self._gnss.due(t_us):
+            self._gnss.take(t_us, np.array([p[0], p[1], v_ground[0], v_ground[1]], dtype=float))
+        if self._att.due(t_us):
+            self._att.take(t_us, np.array([psi, r], dtype=float))
 
     def own_state(self, t_us: int) -> OwnState | None:
         """Latest delivered measurements at tick ``t_us``; None until both messages have arrived once."""
@@ -139,17 +151,7 @@ class SensorModel:
         if g is None or a is None:
             return None
         (pos_t, gv), (att_t, av) = g, a
-        return OwnState(
-            t_us=t_us,
-            x=float(gv[0]),
-            y=float(gv[1]),
-            vn=float(gv[2]),
-            ve=float(gv[3]),
-            psi=_wrap(float(av[0])),
-            r=float(av[1]),
-            pos_t_us=pos_t,
-            att_t_us=att_t,
-        )
+        return OwnState(t_us, gv[0], gv[1], gv[2], gv[3], _wrap(av[0]), av[1], pos_t, att_t)
 
     @property
     def gnss_samples(self) -> int:

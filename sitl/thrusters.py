@@ -21,31 +21,52 @@ class Thrusters:
 
     def __init__(self, cfg: ThrusterConfig):
         self.cfg = cfg
-        self.n = np.zeros(2)  # propeller speeds (left, right), rad/s
-        self.thrust = np.zeros(2)  # N (left, right)
+        self.n = np.zeros(2)  # propeller speeds (left, right), rad/s (read at each step: may be set from outside)
+        self._thrust = (0.0, 0.0)  # N (left, right)
         self.nan_commands = 0
+        self._n_max = float(cfg.n_max_rps)
+        self._db = float(cfg.dead_band)
+        self._k_pos, self._k_neg = float(cfg.k_pos), float(cfg.k_neg)
+        self._lag_dt = None  # dt of the cached lag factor 1 − e^(−dt/T)
+        self._lag = 1.0
+
+    @property
+    def thrust(self) -> np.ndarray:
+        """(T_left, T_right) at the end of the last step, N."""
+        return np.array(self._thrust)
 
     def _target(self, cmd: float) -> float:
         if not math.isfinite(cmd):
             self.nan_commands += 1
             return 0.0
         cmd = max(-1.0, min(1.0, cmd))
-        if abs(cmd) < self.cfg.dead_band:
+        if abs(cmd) < self._db:
             return 0.0
-        return cmd * self.cfg.n_max_rps
+        return cmd * self._n_max
 
     def step(self, cmd_left: float, cmd_right: float, dt: float):
         """Advance dt with the commands held; returns (T_left, T_right) in N at the end of the step."""
-        c = self.cfg
-        target = np.array([self._target(float(cmd_left)), self._target(float(cmd_right))])
-        if c.time_constant_s > 0.0:
-            self.n = self.n + (target - self.n) * (1.0 - math.exp(-dt / c.time_constant_s))
+        tl = self._target(float(cmd_left))
+        tr = self._target(float(cmd_right))
+        tc = self.cfg.time_constant_s
+        if tc > 0.0:
+            if dt != self._lag_dt:
+                self._lag = 1.0 - math.exp(-dt / tc)
+                self._lag_dt = dt
+            nl, nr = self.n.tolist()
+            g = self._lag
+            nl = nl + (tl - nl) * g
+            nr = nr + (tr - nr) * g
         else:
-            self.n = target
-        self.n = np.clip(self.n, -c.n_max_rps, c.n_max_rps)
-        k = np.where(self.n >= 0.0, c.k_pos, c.k_neg)
-        self.thrust = k * self.n * np.abs(self.n)
-        return float(self.thrust[0]), float(self.thrust[1])
+            nl, nr = tl, tr
+        n_max = self._n_max
+        nl = min(max(nl, -n_max), n_max)  # np.clip(n, -n_max, n_max), NaN propagates
+        nr = min(max(nr, -n_max), n_max)
+        self.n = np.array((nl, nr))
+        fl = (self._k_pos if nl >= 0.0 else self._k_neg) * nl * abs(nl)
+        fr = (self._k_pos if nr >= 0.0 else self._k_neg) * nr * abs(nr)
+        self._thrust = (fl, fr)
+        return fl, fr
 
     def tau(self, t_left: float, t_right: float) -> np.ndarray:
         """Body-frame generalised force [X, Y, N] = [T_L + T_R, 0, (T_L − T_R)·l]."""

@@ -137,6 +137,29 @@ class Tracker:
             return TargetSet.empty()
         ids = sorted(self.tracks)
         trs = [self.tracks[i] for i in ids]
+        x = np.array([tr.kf.x.reshape(4) for tr in trs])  # (N, 4)
+        P = np.array([tr.kf.P for tr in trs])  # (N, 4, 4)
+        dt = (int(t_us) - np.array([tr.t_us for tr in trs], dtype=np.int64)) / US  # (N,)
+        a = np.abs(dt)
+        # x' = F x and the position block of F P Fᵀ + Q written out for F = I + dt·[[0, I], [0, 0]]: the same
+        # products, summed in the order the einsum of ``_predict_reference`` sums them (bit-identical)
+        pos = np.empty((len(trs), 2))
+        pos[:, 0] = x[:, 0] + dt * x[:, 2]
+        pos[:, 1] = x[:, 1] + dt * x[:, 3]
+        q_pos = a**4 / 4 * self._var
+        pa = ((P[:, 0, 0] + P[:, 0, 2] * dt) + dt * P[:, 2, 0]) + (dt * P[:, 2, 2]) * dt + q_pos
+        pb = ((P[:, 0, 1] + P[:, 0, 3] * dt) + dt * P[:, 2, 1]) + (dt * P[:, 2, 3]) * dt
+        pc = ((P[:, 1, 1] + P[:, 1, 3] * dt) + dt * P[:, 3, 1]) + (dt * P[:, 3, 3]) * dt + q_pos
+        lam_max = 0.5 * (pa + pc) + np.sqrt(0.25 * (pa - pc) ** 2 + pb**2)
+        radius = np.array([tr.radius for tr in trs]) + self.cfg.inflate_sigmas * np.sqrt(lam_max)
+        return TargetSet.of(ids, pos, x[:, 2:], radius, [tr.nav_status for tr in trs])
+
+    def _predict_reference(self, t_us: int) -> TargetSet:
+        """``predict`` as first written (stacked F, Q and einsum); kept for the equivalence tests."""
+        if not self.tracks:
+            return TargetSet.empty()
+        ids = sorted(self.tracks)
+        trs = [self.tracks[i] for i in ids]
         x = np.stack([tr.kf.x.reshape(4) for tr in trs])  # (N, 4)
         P = np.stack([tr.kf.P for tr in trs])  # (N, 4, 4)
         dt = (int(t_us) - np.array([tr.t_us for tr in trs], dtype=np.int64)) / US  # (N,)
