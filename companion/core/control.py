@@ -155,11 +155,7 @@ class Controller:
         psi_h, x_h, y_h = self.held_inputs(t_us)
         r_ok = math.isfinite(r_meas)
         r_in = r_meas if r_ok else 0.0
-        # KNOWN BUG, kept so results stay bit-identical (to be fixed on its own): the code this replaces read
-        # `_, vn_h, ve_h = self.held_rates(0.0)`, and held_rates returns (vn, ve, r), so the vn channel is fed
-        # ve and the ve channel r (r_in). The intended input is [..., vn, ve, r_in].
-        vn_h, ve_h = ve, r_in
-        d1, d2 = self.diff.update_rates([psi_s, u_s, psi_h, x_h, y_h, vn_h, ve_h, r_in], dt)
+        d1, d2 = self.diff.update_rates([psi_s, u_s, psi_h, x_h, y_h, vn, ve, r_in], dt)
         psi_c_dot, u_c_dot = d1[0], d1[1]
         psi_c_ddot = d2[0]
         r = r_meas if r_ok else d1[2]
