@@ -33,7 +33,8 @@ def build_world(args) -> World:
     if args.scenario:
         from .scenario import load_scenario
 
-        return ScenarioWorld(load_scenario(args.scenario), (args.lat, args.lon, args.alt), args.seed)
+        return ScenarioWorld(load_scenario(args.scenario), (args.lat, args.lon, args.alt), args.seed,
+                             traffic_method=args.traffic_method)
     from companion.config import load_boat
 
     vessels = [parse_vessel(s) for s in (args.vessel or [])]
@@ -41,7 +42,12 @@ def build_world(args) -> World:
 
 
 def add_arguments(ap) -> None:
-    ap.add_argument("--scenario", help="scenario file (config/scenarios/*.toml); else the built-in world below")
+    ap.add_argument("--scenario", metavar="NAME|FILE",
+                    help="scenario name (config/scenarios/NAME.toml) or file: its boat, environment, traffic "
+                         "(active vessels run the core pipeline), AIS and sensor models, own route as the "
+                         "mission; else the built-in world below")
+    ap.add_argument("--traffic-method", default="tvo", choices=("tvo", "vo", "vo-colregs"),
+                    help="scenario: avoidance method of the active traffic vessels (default tvo)")
     ap.add_argument("--seed", type=int, default=None, help="scenario: random seed (default: the scenario's)")
     ap.add_argument("--lat", type=float, default=59.9, help="origin latitude of the local frame, deg")
     ap.add_argument("--lon", type=float, default=10.7, help="origin longitude of the local frame, deg")
@@ -56,8 +62,15 @@ def add_arguments(ap) -> None:
     ap.add_argument("--ais-udp", action="append", metavar="HOST:PORT",
                     help="send traffic as NMEA !AIVDM over UDP to HOST:PORT (repeatable)")
     ap.add_argument("--speedup", type=float, default=1.0, help="run K times faster than real time")
-    ap.add_argument("--dt", type=float, default=0.02, help="simulation step, s")
-    ap.add_argument("--duration", type=float, default=None, help="stop after this many simulated seconds")
+    ap.add_argument("--dt", type=float, default=None,
+                    help="simulation step, s (default: the scenario's dt_s, else 0.02)")
+    ap.add_argument("--duration", type=float, default=None,
+                    help="stop after this many seconds of world time (simulated)")
+    ap.add_argument("--start-when-driven", action="store_true",
+                    help="hold the world at its initial state until the vehicle is armed and driven (RC override, "
+                         "GUIDED target or AUTO): runs over MAVLink then start like lockstep runs")
+    ap.add_argument("--record", metavar="FILE",
+                    help="scenario: write the true own ship and traffic as JSON lines every log_dt_s of world time")
     ap.add_argument("--legacy-firmware", action="store_true",
                     help="behave like Rover <= 4.6 without SET_MESSAGE_INTERVAL: SYSID_MYGCS, REQUEST_DATA_STREAM only")
     ap.add_argument("--rc", action="append", metavar="CH=PWM",
@@ -72,9 +85,11 @@ def run_vehicle(args) -> int:
         return host or "127.0.0.1", int(port)
 
     world = build_world(args)
+    dt = args.dt if args.dt is not None else (world.scenario.dt_s if isinstance(world, ScenarioWorld) else 0.02)
     server = VehicleServer(world, args.out or ["udpout:127.0.0.1:14550", "udpout:127.0.0.1:14551"],
-                           speedup=args.speedup, dt=args.dt, legacy=args.legacy_firmware,
-                           ais_udp=[addr(s) for s in (args.ais_udp or [])], print_state_s=args.print_state)
+                           speedup=args.speedup, dt=dt, legacy=args.legacy_firmware,
+                           ais_udp=[addr(s) for s in (args.ais_udp or [])], print_state_s=args.print_state,
+                           wait_driven=args.start_when_driven, record=args.record)
 
     for spec in args.rc or []:
         ch, _, pwm = spec.partition("=")

@@ -48,6 +48,16 @@ class VehicleServer(InboundHandlers):
 
     ``run(duration)`` paces the steps to the wall clock (``speedup``× faster); ``step()`` advances
     exactly one ``dt`` and handles whatever arrived, for callers that pace it themselves.
+
+    Telemetry: a world with a sensor model (``world.sensed()``, `ScenarioWorld`) reports the sensor's latest
+    samples, GLOBAL_POSITION_INT / ATTITUDE once per new sample (the sensor's rate, while the client has the
+    stream on); otherwise the truth at the requested intervals. The autopilot's own controllers (AUTO, GUIDED)
+    use the truth, as an EKF would be close to it.
+
+    ``wait_driven``: the world stays at its initial state (telemetry and heartbeats run, nothing moves) until
+    the vehicle is armed and driven — an RC override, a GUIDED target or AUTO. World time (``world_time``,
+    the truth record, ``run(duration)``) starts then, so a run over MAVLink starts like a lockstep run.
+    ``record``: JSON lines of the true own ship and traffic every ``log_dt_s`` of world time (sitl/truth_log.py).
     """
 
     sysid = 1
@@ -55,7 +65,7 @@ class VehicleServer(InboundHandlers):
 
     def __init__(self, world: World, endpoints: Sequence[str], *, speedup: float = 1.0, dt: float = 0.02,
                  legacy: bool = False, ais_udp: Sequence[tuple[str, int]] = (), print_state_s: float = 0.0,
-                 out: Callable[[str], None] | None = None):
+                 out: Callable[[str], None] | None = None, wait_driven: bool = False, record: str | None = None):
         if speedup <= 0 or dt <= 0:
             raise ValueError("speedup and dt must be > 0")
         self.world = world
@@ -78,6 +88,13 @@ class VehicleServer(InboundHandlers):
         self.lagging = 0  # times the loop fell > 0.5 s behind the wall clock
         self.boot_wall = time.monotonic()
         self.counts: dict[str, int] = {}
+        self.wait_driven = bool(wait_driven)
+        self.started = False
+        self.world_t0 = 0.0  # vehicle time at which the world started
+        self._meas = None  # the sensor model's latest samples (VehicleTruth), None: report the truth
+        self.record_path = record
+        self._recorder = None
+        self._next_record = 0.0
         for mid in STREAMED:
             self.intervals[mid] = DEFAULT_INTERVAL_S
         route = list(world.route())
@@ -102,8 +119,17 @@ class VehicleServer(InboundHandlers):
             self.endpoints.append(_Endpoint(url, conn))
         if self.ais_udp:
             self._ais_sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        if self.record_path:
+            from .truth_log import TruthRecorder
+
+            self._recorder = TruthRecorder(self.record_path)
+        if not self.wait_driven:
+            self._start_world()
 
     def close(self) -> None:
+        if self._recorder is not None:
+            self._recorder.close()
+            self._recorder = None
         for ep in self.endpoints:
             try:
                 ep.conn.close()
@@ -126,11 +152,11 @@ class VehicleServer(InboundHandlers):
         return lines
 
     def run(self, duration: float | None = None) -> None:
-        """Run until ``duration`` simulated seconds (None: until stop() / SIGTERM / SIGINT)."""
+        """Run until ``duration`` seconds of world time (None: until stop() / SIGTERM / SIGINT)."""
         wall0 = time.monotonic()
         n0 = 0
         n = 0
-        while not self._stop and (duration is None or self.t < duration - 1e-9):
+        while not self._stop and (duration is None or self.world_time < duration - 1e-9):
             due = wall0 + (n - n0 + 1) * self.dt / self.speedup
             now = time.monotonic()
             if now < due:
@@ -147,15 +173,51 @@ class VehicleServer(InboundHandlers):
             n += 1
 
     # ------------------------------------------------------------------ stepping
+    @property
+    def world_time(self) -> float:
+        """Seconds the world has been running (0 while it waits to be driven)."""
+        return self.t - self.world_t0 if self.started else 0.0
+
+    def driven(self) -> bool:
+        ap = self.ap
+        return ap.armed and (ap.overrides_active(self.t) or ap.guided_kind is not None or ap.mode == vm.AUTO)
+
+    def _start_world(self) -> None:
+        self.started, self.world_t0 = True, self.t
+        if self.wait_driven:
+            self._out(f"sitl vehicle: world started at t = {self.t:.2f} s ({vm.MODE_NAMES.get(self.ap.mode)}, armed)")
+        if self._recorder is not None:
+            header = self.world.record_header() if hasattr(self.world, "record_header") else {}
+            self._recorder.start(header, self.t)
+            self._next_record = 0.0
+            self._record()
+
+    def _record(self) -> None:
+        if self._recorder is None or not hasattr(self.world, "record_row"):
+            return
+        if self.world_time >= self._next_record - 1e-9:
+            self._next_record += self._recorder.log_dt_s
+            row = self.world.record_row()
+            row["t"] = round(self.world_time, 6)
+            row["cmd"] = list(self.ap.cmd)
+            row["mode"] = vm.MODE_NAMES.get(self.ap.mode, str(self.ap.mode))
+            self._recorder.write(row)
+
     def step(self) -> None:
         self.poll()
         self._service_upload()
         s = self.world.truth()
         left, right = self.ap.step(self.t, s)
-        self.world.step(left, right, self.dt)
+        if not self.started and self.driven():
+            self._start_world()
+        if self.started:
+            self.world.step(left, right, self.dt)
         self.t += self.dt
+        if self.started:
+            self._record()
         self._telemetry()
-        self._ais()
+        if self.started:
+            self._ais()
         if self.print_state_s > 0 and self.t >= self._next_print - 1e-9:
             self._next_print = self.t + self.print_state_s
             self._out(json.dumps(self.state()))
@@ -202,8 +264,21 @@ class VehicleServer(InboundHandlers):
         if self.t >= self._next_hb - 1e-9:
             self._next_hb = self.t + 1.0
             self._broadcast_message(mav.MAVLINK_MSG_ID_HEARTBEAT)
+        events: dict[int, bool] = {}  # sensor-driven messages: id -> a new sample to send
+        sensed = getattr(self.world, "sensed", None)
+        if self.started and sensed is not None:
+            meas, new_pos, new_att = sensed()
+            if meas is not None:
+                self._meas = meas
+            if not getattr(self.world, "sensor_every_step", False):
+                events = {mav.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: new_pos and meas is not None,
+                          mav.MAVLINK_MSG_ID_ATTITUDE: new_att and meas is not None}
         for mid, interval in self.intervals.items():
             if interval <= 0:
+                continue
+            if mid in events:
+                if events[mid]:
+                    self._broadcast_message(mid)
                 continue
             if self.t >= self._next_send.get(mid, 0.0) - 1e-9:
                 nxt = self._next_send.get(mid, 0.0) + interval
@@ -222,7 +297,8 @@ class VehicleServer(InboundHandlers):
             self._send_message(ep, mid)
 
     def _send_message(self, ep: _Endpoint, mid: int) -> bool:
-        ap, s = self.ap, self.world.truth()
+        ap = self.ap
+        s = self._meas if self._meas is not None else self.world.truth()  # what the "EKF" reports
         lat, lon = ned_to_geodetic(s.x, s.y, self.world.origin)
         alt_mm = int(round(self.world.origin[2] * 1000))
         lat_i, lon_i = int(round(float(lat) * 1e7)), int(round(float(lon) * 1e7))

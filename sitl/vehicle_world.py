@@ -69,6 +69,10 @@ class World(Protocol):
         """Own route (north, east) waypoints preloaded as the mission ([] for none)."""
         ...
 
+    # Optional (``ScenarioWorld``): ``sensed() -> (VehicleTruth | None, new_pos, new_att)`` with
+    # ``sensor_every_step``, the telemetry through a sensor model; ``record_header() -> dict`` and
+    # ``record_row() -> dict`` for ``--record`` (sitl/truth_log.py).
+
 
 class BoatWorld:
     """One boat profile at ``origin`` (heading ``psi0``), no disturbances; constant-velocity vessels
@@ -115,38 +119,64 @@ class BoatWorld:
 
 
 class ScenarioWorld:
-    """A scenario file's own boat (SimBoat with its environment) and traffic (sitl/traffic.py), at ``origin``.
+    """A scenario file's world as `sitl.runner.run_lockstep` builds it, at ``origin``.
 
-    The own ship's route is preloaded as the mission; traffic is reported by the scenario's AIS model
-    (intervals, noise, latency). Active traffic vessels follow their routes (no pipeline here).
+    The own boat (``SimBoat`` of the scenario's profile, its start state), the environment, and the traffic
+    with active vessels running their own `Pipeline` (``sitl.runner._active_factory``, method
+    ``traffic_method``) are stepped in the runner's order (environment, boat, traffic). The own route is
+    preloaded as the mission; traffic is reported by the scenario's AIS model (intervals, noise, latency);
+    own telemetry comes through the scenario's `SensorModel` (``sensed``).
     """
 
-    def __init__(self, scenario, origin: tuple[float, float, float], seed: int | None = None):
+    def __init__(self, scenario, origin: tuple[float, float, float], seed: int | None = None,
+                 traffic_method: str = "tvo"):
         from .plant import SimBoat
+        from .runner import _active_factory  # the lockstep runner's factory: same brains for active vessels
 
         self.scenario = scenario
         self.origin = (float(origin[0]), float(origin[1]), float(origin[2]))
+        self.seed = scenario.seed if seed is None else int(seed)
         profile = scenario.boat_profile()
-        self.sim = scenario.make_world(seed)
+        self.own_radius = profile.hull.radius_m
+        self.sim = scenario.make_world(self.seed, own_radius=self.own_radius,
+                                       decide_factory=_active_factory(scenario, own_method_config(scenario),
+                                                                      traffic_method))
         x0, y0 = scenario.own.start[:2]
-        psi0 = scenario.own_heading()
-        u0 = scenario.own.speed_mps
-        self.boat = SimBoat(profile, (x0, y0, psi0), (u0, 0.0, 0.0))
+        self.boat = SimBoat(profile, (x0, y0, scenario.own_heading()), (scenario.own.speed_mps, 0.0, 0.0))
         self.wp_speed = round(scenario.u_d(), 2)
         self.t_us = 0
-        self._names = {s.id: s.name for s in scenario.traffic}
+        self._seen = (None, None)  # sample times of the last sensed position / attitude
+        s = scenario.sensors
+        self.sensor_every_step = s.perfect or not (math.isfinite(s.gnss.rate_hz) and math.isfinite(s.attitude.rate_hz))
+        self._observe()
+
+    def _observe(self) -> None:
+        b = self.boat
+        self.sim.sensors.observe(self.t_us, b.p, b.v_ground, b.psi, b.r)
 
     def step(self, cmd_left: float, cmd_right: float, dt: float) -> None:
         b, env = self.boat, self.sim.environment
-        self.sim.traffic.step(self.t_us, dt, b.p, b.v_ground, b.psi)
         env.step(dt)
-        b.step(cmd_left, cmd_right, dt, env.current_ne(), env.tau_env(b.psi, b.nu))
+        tau_env = env.tau_env(b.psi, b.nu)
+        b.step(cmd_left, cmd_right, dt, env.current_ne(), tau_env)
+        self.sim.traffic.step(self.t_us, dt, b.p, b.v_ground, b.psi)
         self.t_us += round(dt * 1e6)
+        self._observe()
 
     def truth(self) -> VehicleTruth:
         b = self.boat
         p, v = b.p, b.v_ground
         return VehicleTruth(float(p[0]), float(p[1]), float(v[0]), float(v[1]), b.psi, b.r)
+
+    def sensed(self) -> tuple[VehicleTruth | None, bool, bool]:
+        """What the autopilot's telemetry reports now: the sensor model's latest delivered samples (None
+        until both have arrived) and whether the position / attitude sample is new since the last call."""
+        own = self.sim.sensors.own_state(self.t_us)
+        if own is None:
+            return None, False, False
+        new_pos, new_att = own.pos_t_us != self._seen[0], own.att_t_us != self._seen[1]
+        self._seen = (own.pos_t_us, own.att_t_us)
+        return VehicleTruth(own.x, own.y, own.vn, own.ve, own.psi, own.r), new_pos, new_att
 
     @staticmethod
     def _dims(radius: float) -> tuple[float, float, float, float]:
@@ -162,14 +192,45 @@ class ScenarioWorld:
 
     def ais_reports(self) -> Sequence[VesselState]:
         out = []
+        names = {s.id: s.name for s in self.scenario.traffic}
         for r in self.sim.traffic.reports(self.t_us):
-            name = self._names.get(r.target_id) or f"VESSEL{r.target_id % 1000}"
+            name = names.get(r.target_id) or f"VESSEL{r.target_id % 1000}"
             out.append(VesselState(r.target_id, r.x, r.y, r.vn, r.ve, r.heading, name, "", self._dims(r.radius),
                                    r.nav_status))
         return out
 
     def route(self) -> Sequence[tuple[float, float]]:
         return [(float(a), float(b)) for a, b in self.scenario.route_waypoints()]
+
+    # the truth record (sitl/truth_log.py)
+    def record_header(self) -> dict:
+        from .traffic import ActiveSpec
+
+        sc = self.scenario
+        return {"scenario": sc.name, "source": sc.source, "seed": self.seed, "origin": list(self.origin),
+                "log_dt_s": sc.log_dt_s, "own": {"id": sc.own.id, "radius": self.own_radius},
+                "targets": [{"id": v.id, "name": v.name or f"vessel {v.id}", "radius": v.radius_m,
+                             "nav_status": v.nav_status, "active": isinstance(v.behaviour, ActiveSpec)}
+                            for v in sc.traffic]}
+
+    def record_row(self) -> dict:
+        b = self.boat
+        p, v = b.p, b.v_ground
+        s = self.sim.traffic.states()
+        tgt = [[float(s.p[i, 0]), float(s.p[i, 1]), float(s.v[i, 0]), float(s.v[i, 1]), float(s.psi[i]),
+                float(s.psi_d[i]), float(s.u_d[i])] for i in range(len(s.ids))]
+        return {"t": self.t_us / 1e6, "own": [float(p[0]), float(p[1]), float(v[0]), float(v[1]), float(b.psi),
+                                            float(b.u)], "tgt": tgt}
+
+
+def own_method_config(scenario):
+    """The own ship's method config as `run_lockstep` uses it (the scenario's, with own.u_d_mps applied)."""
+    import dataclasses
+
+    mcfg = scenario.method_config()
+    if scenario.own.u_d_mps is not None:
+        mcfg = dataclasses.replace(mcfg, guidance=dataclasses.replace(mcfg.guidance, u_d_mps=scenario.own.u_d_mps))
+    return mcfg
 
 
 def parse_vessel(spec: str) -> VesselState:

@@ -1,0 +1,61 @@
+"""The true trajectories `sitl vehicle --record FILE` writes, and the reader `sitl.mavlink_run` uses.
+
+JSON lines. The first: ``{"header": {...the world's record_header()...}, "t0_ap": S}`` with ``t0_ap`` the
+vehicle (autopilot) time at which the world started. Then one line per ``log_dt_s`` of world time:
+``{"t": s, "own": [x, y, vn, ve, psi, u], "tgt": [[x, y, vn, ve, psi, psi_d, u_d], ...], "cmd": [l, r],
+"mode": "MANUAL"}`` (local NED of the scenario, SI, radians). Flushed about once a second of wall time, so
+a killed vehicle leaves whole lines (a torn last line is skipped on reading).
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+
+
+class TruthRecorder:
+    def __init__(self, path: str | Path):
+        self.f = open(path, "w", buffering=1 << 16)  # noqa: SIM115 - closed by close()
+        self.log_dt_s = 0.5
+        self._flush_wall = time.monotonic()
+
+    def start(self, header: dict, t0_ap: float) -> None:
+        self.log_dt_s = float(header.get("log_dt_s", self.log_dt_s))
+        self.f.write(json.dumps({"header": header, "t0_ap": t0_ap}) + "\n")
+        self.f.flush()
+
+    def write(self, row: dict) -> None:
+        self.f.write(json.dumps(row) + "\n")
+        now = time.monotonic()
+        if now - self._flush_wall >= 1.0:
+            self._flush_wall = now
+            self.f.flush()
+
+    def close(self) -> None:
+        if not self.f.closed:
+            self.f.close()
+
+
+def read_jsonl(path: str | Path) -> list[dict]:
+    """Every whole JSON line of ``path`` (a torn or empty line is skipped)."""
+    out = []
+    p = Path(path)
+    if not p.exists():
+        return out
+    for line in p.read_text().splitlines():
+        if not line.strip():
+            continue
+        try:
+            out.append(json.loads(line))
+        except ValueError:
+            continue
+    return out
+
+
+def read_truth(path: str | Path) -> tuple[dict, float, list[dict]]:
+    """(header, t0_ap, rows) of a truth record; ValueError when it has no header (the world never started)."""
+    lines = read_jsonl(path)
+    if not lines or "header" not in lines[0]:
+        raise ValueError(f"{path}: no truth record header (did the vehicle's world start?)")
+    return lines[0]["header"], float(lines[0]["t0_ap"]), [r for r in lines[1:] if "t" in r]
