@@ -93,8 +93,9 @@ def assess(p_rel, v_rel, d1, d2, cfg: RiskConfig) -> Risk:
     p_rel = np.asarray(p_rel, dtype=float).reshape(-1, 2)
     v_rel = np.asarray(v_rel, dtype=float).reshape(-1, 2)
     n = p_rel.shape[0]
-    d1 = np.broadcast_to(np.asarray(d1, dtype=float), (n,))
-    d2 = np.broadcast_to(np.asarray(d2, dtype=float), (n,))
+    d1, d2 = np.asarray(d1, dtype=float), np.asarray(d2, dtype=float)
+    if d1.shape != (n,) or d2.shape != (n,):
+        d1, d2 = np.broadcast_to(d1, (n,)), np.broadcast_to(d2, (n,))
     range_ = np.hypot(p_rel[:, 0], p_rel[:, 1])
     v_norm = np.hypot(v_rel[:, 0], v_rel[:, 1])
     v_floored = np.maximum(v_norm, cfg.v_rel_floor_mps)

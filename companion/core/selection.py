@@ -37,6 +37,7 @@ MAX_PAIR_EDGES = 256  # bound on edges entering the O(E²) pairwise intersection
 RING_SPEEDS = (1.0, 0.75, 0.5, 0.25)  # fractions of u_max sampled when no exact candidate is free
 RING_STEP = math.radians(5.0)
 TTC_NEVER = 1e9  # s: "no contact" in the boxed-in score
+DISC_SLACK = 1e-9  # m/s: a half-plane farther than u_max + REACH_TOL + this never excludes a candidate
 
 
 @dataclass(frozen=True)
@@ -116,31 +117,38 @@ def _violation(v, normals, offsets):
 
 
 class _FreeTest:
-    """Vectorised "outside every obstacle" test with a bounding-box prefilter."""
+    """Vectorised "outside every obstacle" test for velocities within the reachable disc.
 
-    def __init__(self, vertices, normals, offsets):
-        self.normals, self.offsets = normals, offsets
-        self.lo = vertices.min(axis=1)  # (n, 2)
-        self.hi = vertices.max(axis=1)
+    Only half-planes whose line comes within the disc (offset c ≤ u_max + REACH_TOL + DISC_SLACK) can be
+    violated by such a velocity; the others always hold and are dropped. An obstacle left with none
+    contains the whole disc. The rest are tested in one matmul (M, 2) @ (2, H) and reduced per obstacle.
+    """
+
+    def __init__(self, normals, offsets, radius):
+        n = offsets.shape[0]
+        rel = offsets <= radius + DISC_SLACK  # (n, K); +inf (degenerate edge) never
+        cnt = np.count_nonzero(rel, axis=1)
+        self.flat = np.flatnonzero(rel)  # relevant edges, in (obstacle, edge) order
+        self.nrm = normals.reshape(-1, 2)[self.flat]
+        self.off = offsets.reshape(-1)[self.flat]
+        self.covered = n > 0 and bool(np.any(cnt == 0))  # some obstacle contains the whole disc
+        self.single = bool(np.all(cnt <= 1))
+        ends = np.cumsum(cnt)
+        self.starts = (ends - cnt)[cnt > 0]
+        self.nrm_t = np.ascontiguousarray(self.nrm.T)
 
     def __call__(self, v):
         """(M,) bool: rows of v outside (or on the boundary of) every obstacle."""
-        m, n = v.shape[0], self.offsets.shape[0]
-        if n == 0 or m == 0:
+        m = v.shape[0]
+        if self.covered:
+            return np.zeros(m, dtype=bool)
+        if self.flat.size == 0 or m == 0:
             return np.ones(m, dtype=bool)
-        box = (
-            (v[:, None, 0] > self.lo[None, :, 0])
-            & (v[:, None, 0] < self.hi[None, :, 0])
-            & (v[:, None, 1] > self.lo[None, :, 1])
-            & (v[:, None, 1] < self.hi[None, :, 1])
-        )
-        i, j = np.nonzero(box)
-        free = np.ones(m, dtype=bool)
-        if i.size:
-            viol = np.einsum("pd,pkd->pk", v[i], self.normals[j]) - self.offsets[j]
-            inside = viol.max(axis=1) < 0.0
-            free[i[inside]] = False
-        return free
+        viol = v @ self.nrm_t
+        viol -= self.off
+        if not self.single:
+            viol = np.maximum.reduceat(viol, self.starts, axis=1)
+        return ~np.any(viol < 0.0, axis=1)
 
 
 def _first_free(cands, free_test, candidate_filter):
@@ -163,29 +171,28 @@ def _first_free(cands, free_test, candidate_filter):
 
 
 def _sorted_by_distance(cands, v_d, region, limit=np.inf):
-    """Reachable rows of cands nearer to v_d than ``limit``, nearest first."""
-    cands = cands[np.all(np.isfinite(cands), axis=1)]
-    d2 = np.sum((cands - v_d) ** 2, axis=1)
-    keep = (d2 < limit * limit) & region.contains(cands)
-    cands, d2 = cands[keep], d2[keep]
-    order = np.argsort(d2, kind="stable")
+    """Reachable rows of cands nearer to v_d than ``limit``, nearest first (NaN rows never qualify)."""
+    dx = cands[:, 0] - v_d[0]
+    dy = cands[:, 1] - v_d[1]
+    d2 = dx * dx + dy * dy
+    keep = np.flatnonzero((d2 < limit * limit) & region.contains(cands))
+    order = keep[np.argsort(d2[keep], kind="stable")]
     return cands[order]
 
 
 def _segment_circle(a, e, nrm, radius):
     """Points where segments a + t e (t ∈ [0, 1]) cross the circle |v| = radius, pushed outside."""
-    qa = np.sum(e * e, axis=1)
-    qb = 2.0 * np.sum(a * e, axis=1)
-    qc = np.sum(a * a, axis=1) - radius * radius
+    ax, ay, ex, ey = a[:, 0], a[:, 1], e[:, 0], e[:, 1]
+    qa = ex * ex + ey * ey
+    qb = 2.0 * (ax * ex + ay * ey)
+    qc = (ax * ax + ay * ay) - radius * radius
     disc = qb * qb - 4.0 * qa * qc
     ok = disc >= 0.0
     sq = np.sqrt(np.where(ok, disc, 0.0))
-    out = []
-    for sign in (-1.0, 1.0):
-        t = (-qb + sign * sq) / (2.0 * qa)
-        good = ok & (t >= 0.0) & (t <= 1.0)
-        out.append(np.where(good[:, None], a + t[:, None] * e + EPS * nrm, np.nan))
-    return np.concatenate(out)
+    t = np.stack([-qb - sq, -qb + sq]) / (2.0 * qa)  # (2, E)
+    t[~((t >= 0.0) & (t <= 1.0) & ok)] = np.nan
+    base = a + EPS * nrm
+    return (base[None] + t[..., None] * e[None]).reshape(-1, 2)
 
 
 def _segment_pairs(a1, e1, n1, a2, e2, n2):
@@ -206,18 +213,68 @@ def _segment_pairs(a1, e1, n1, a2, e2, n2):
     return a1[i] + t[i, j][:, None] * e1[i] + EPS * push
 
 
+def _edge_pairs(a, e, nrm):
+    """Intersections of every pair i < j of segments a + t e (t ∈ [0, 1]) with each other, pushed outside both.
+
+    The test is antisymmetric in (i, j) bit for bit, so the (j, i) twin of each point is left out; the
+    second value counts the ordered pairs (both twins) as candidates.
+    """
+    ax, ay, ex, ey = a[:, 0], a[:, 1], e[:, 0], e[:, 1]
+    denom = ex[:, None] * ey[None] - ey[:, None] * ex[None]  # (E, E) cross(e_i, e_j)
+    dx = ax[None] - ax[:, None]
+    dy = ay[None] - ay[:, None]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        inv = 1.0 / denom
+        t = (dx * ey[None] - dy * ex[None]) * inv
+        s = (dx * ey[:, None] - dy * ex[:, None]) * inv
+    ok = np.triu(np.abs(denom) > 1e-15, 1) & (t >= 0.0) & (t <= 1.0) & (s >= 0.0) & (s <= 1.0)
+    i, j = np.nonzero(ok)
+    if i.size == 0:
+        return np.zeros((0, 2)), 0
+    push = nrm[i] + nrm[j]
+    pn = np.hypot(push[:, 0], push[:, 1])
+    push /= np.where(pn > 0.0, pn, 1.0)[:, None]
+    return a[i] + t[i, j][:, None] * e[i] + EPS * push, 2 * i.size
+
+
 def time_to_collision(v, p_rel, v_o, radius):
     """(M, N) first t ≥ 0 with |p_rel − (v − v_o) t| = R; 0 when already within R and closing."""
-    w = v[:, None, :] - v_o[None]  # (M, N, 2) relative velocity v_A|B
-    pw = np.sum(w * p_rel[None], axis=2)
-    ww = np.sum(w * w, axis=2)
-    pp = np.sum(p_rel * p_rel, axis=1)[None]
-    c = pp - radius[None] ** 2
+    wx = v[:, 0:1] - v_o[:, 0]  # (M, N) relative velocity v_A|B
+    wy = v[:, 1:2] - v_o[:, 1]
+    px, py = p_rel[:, 0], p_rel[:, 1]
+    pw = wx * px
+    pw += wy * py
+    ww = wx * wx
+    ww += wy * wy
+    c = (px * px + py * py) - radius * radius
     disc = pw * pw - ww * c
-    hit = (disc >= 0.0) & (pw > 0.0) & (ww > 0.0)
-    t = (pw - np.sqrt(np.where(hit, disc, 0.0))) / np.where(ww > 0.0, ww, 1.0)
+    pos = ww > 0.0
+    hit = (disc >= 0.0) & (pw > 0.0) & pos
+    t = (pw - np.sqrt(np.maximum(disc, 0.0))) / np.where(pos, ww, 1.0)
     t = np.where(hit, np.maximum(t, 0.0), TTC_NEVER)
-    return np.where((c <= 0.0) & (pw > 0.0), 0.0, t)
+    t[(c <= 0.0) & (pw > 0.0)] = 0.0
+    return t
+
+
+def _may_hit(p_rel, v_o, radius, speed):
+    """(N,) bool: some own velocity |v| ≤ speed can reach target j's disc at all (closing, inside its cone).
+
+    The relative velocities v − v_o form the disc H(−v_o, speed); it must come within the collision cone
+    (apex 0, axis p̂, half angle λ = asin(R/D)) with a slack far above rounding. Overlapping discs are
+    always kept. A target left out has time_to_collision = TTC_NEVER for every such v.
+    """
+    px, py = p_rel[:, 0], p_rel[:, 1]
+    d = np.hypot(px, py)
+    qx, qy = -v_o[:, 0], -v_o[:, 1]
+    far = d > radius * (1.0 + 1e-9) + 1e-9
+    inv = 1.0 / np.where(far, d, 1.0)
+    sin_l = np.where(far, radius * inv, 1.0)
+    cos_l = np.sqrt(np.maximum(1.0 - sin_l * sin_l, 0.0))
+    along = (qx * px + qy * py) * inv
+    perp = np.abs(qx * py - qy * px) * inv
+    q = np.hypot(qx, qy)
+    gap = np.where(along * cos_l + perp * sin_l > 0.0, perp * cos_l - along * sin_l, q)
+    return ~far | (gap <= speed + 1e-6 * (1.0 + q + speed))
 
 
 def _ring(region: _Region, v_d):
@@ -239,10 +296,14 @@ def select_velocity(
     region = _Region(reachable)
     n_all = obstacles.n
     # prune: the max half-plane distance of the origin is a lower bound on its distance to the polygon
-    reach = np.max(-obstacles.offsets, axis=1, initial=-np.inf) <= region.u + REACH_TOL
-    idx = np.flatnonzero(reach)
-    normals, offsets = obstacles.normals[idx], obstacles.offsets[idx]
-    free_test = _FreeTest(obstacles.vertices[idx], normals, offsets)
+    reach = obstacles.offsets.min(axis=1, initial=np.inf) >= -(region.u + REACH_TOL)
+    if reach.all():
+        idx = None
+        vertices, normals, offsets = obstacles.vertices, obstacles.normals, obstacles.offsets
+    else:
+        idx = np.flatnonzero(reach)
+        vertices, normals, offsets = obstacles.vertices[idx], obstacles.normals[idx], obstacles.offsets[idx]
+    free_test = _FreeTest(normals, offsets, region.u + REACH_TOL)
     n_cand = 1
 
     def done(v_r, boxed=False, ttc=None):
@@ -251,9 +312,13 @@ def select_velocity(
         if sp > region.u > 0.0:
             v_r = v_r * (region.u / sp)
         active = np.zeros(n_all, dtype=bool)
-        if idx.size:
+        if offsets.shape[0]:
             vv = _violation(np.stack([v_d, v_r]), normals, offsets)
-            active[idx] = (vv[0] < 0.0) | (vv[1] < ON_BOUNDARY)
+            act = (vv[0] < 0.0) | (vv[1] < ON_BOUNDARY)
+            if idx is None:
+                active = act
+            else:
+                active[idx] = act
         if ttc is None:
             ttc = (
                 float(time_to_collision(v_r[None], obstacles.p_rel, obstacles.v_o, obstacles.radius_sum).min())
@@ -268,24 +333,30 @@ def select_velocity(
         return done(v_d.copy())
 
     # ---- cheap exact candidates: projections, circle and sector crossings, reachable boundary
-    verts = obstacles.vertices[idx].reshape(-1, 2)
-    ev = (np.roll(obstacles.vertices[idx], -1, axis=1) - obstacles.vertices[idx]).reshape(-1, 2)
-    en = normals.reshape(-1, 2)
-    good = np.isfinite(offsets.reshape(-1))
-    a, e, nrm = verts[good], ev[good], en[good]
-    # drop edges that lie wholly outside the reachable disc
-    ee = np.sum(e * e, axis=1)
-    t0 = np.clip(-np.sum(a * e, axis=1) / ee, 0.0, 1.0)
-    near0 = a + t0[:, None] * e
-    inreach = np.sum(near0 * near0, axis=1) <= (region.u + REACH_TOL) ** 2
-    a, e, nrm, ee = a[inreach], e[inreach], nrm[inreach], ee[inreach]
-    t = np.clip(np.sum((v_d - a) * e, axis=1) / ee, 0.0, 1.0)
+    # only edges whose line comes within the reachable disc can; of those, drop the segments wholly outside
+    k_v = vertices.shape[1]
+    flat = free_test.flat
+    a = vertices.reshape(-1, 2)[flat]
+    nxt = flat + 1
+    nxt[flat % k_v == k_v - 1] -= k_v
+    e = vertices.reshape(-1, 2)[nxt] - a
+    nrm = free_test.nrm
+    ax, ay, ex, ey = a[:, 0], a[:, 1], e[:, 0], e[:, 1]
+    ee = ex * ex + ey * ey
+    t0 = np.clip(-(ax * ex + ay * ey) / ee, 0.0, 1.0)
+    nx0, ny0 = ax + t0 * ex, ay + t0 * ey
+    inreach = np.flatnonzero(nx0 * nx0 + ny0 * ny0 <= (region.u + REACH_TOL) ** 2)
+    if inreach.size < flat.size:
+        a, e, nrm, ee = a[inreach], e[inreach], nrm[inreach], ee[inreach]
+        ax, ay, ex, ey = a[:, 0], a[:, 1], e[:, 0], e[:, 1]
+    t = np.clip(((v_d[0] - ax) * ex + (v_d[1] - ay) * ey) / ee, 0.0, 1.0)
     foot = a + t[:, None] * e
     edge_dist = np.hypot(foot[:, 0] - v_d[0], foot[:, 1] - v_d[1])
+    foot += EPS * nrm
     sa, se = region.segments()
     parts = [
         v_d[None],
-        foot + EPS * nrm,
+        foot,
         _segment_circle(a, e, nrm, region.u),
         region.boundary_points(v_d),
     ]
@@ -303,9 +374,8 @@ def select_velocity(
     if near.size > MAX_PAIR_EDGES:
         near = near[np.argsort(edge_dist[near], kind="stable")[:MAX_PAIR_EDGES]]
     if near.size >= 2:
-        pa, pe, pn = a[near], e[near], nrm[near]
-        pts = _segment_pairs(pa, pe, pn, pa, pe, pn)
-        n_cand += pts.shape[0]
+        pts, n_pairs = _edge_pairs(a[near], e[near], nrm[near])
+        n_cand += n_pairs
         pts = _sorted_by_distance(pts, v_d, region, d_best)
         k = _first_free(pts, free_test, candidate_filter)
         if k >= 0:
@@ -327,9 +397,11 @@ def select_velocity(
             pool = pool[passing]
     if pool.shape[0] == 0:
         pool = np.zeros((1, 2))
-    ttc = time_to_collision(pool, obstacles.p_rel, obstacles.v_o, obstacles.radius_sum).min(axis=1, initial=TTC_NEVER)
+    hits = _may_hit(obstacles.p_rel, obstacles.v_o, obstacles.radius_sum, region.u + REACH_TOL)
+    ttc = time_to_collision(pool, obstacles.p_rel[hits], obstacles.v_o[hits], obstacles.radius_sum[hits]).min(
+        axis=1, initial=TTC_NEVER
+    )
     dist = np.hypot(pool[:, 0] - v_d[0], pool[:, 1] - v_d[1])
     score = np.round(ttc, 6)
     pick = np.lexsort((dist, -score))[0]
     return done(pool[pick], boxed=True, ttc=float(ttc[pick]))
-

@@ -103,12 +103,61 @@ class AvoidanceResult:
 
 def _frame(p_rel):
     """Unit p̂ along p_rel (north where p_rel = 0), its CCW normal, and |p_rel|."""
-    d = np.hypot(p_rel[:, 0], p_rel[:, 1])
+    px, py = p_rel[:, 0], p_rel[:, 1]
+    d = np.hypot(px, py)
     safe = d > _TINY_RANGE
+    if safe.all():
+        inv = 1.0 / d
+        return px * inv, py * inv, d
     inv = np.where(safe, 1.0 / np.where(safe, d, 1.0), 0.0)
-    ux = np.where(safe, p_rel[:, 0] * inv, 1.0)
-    uy = p_rel[:, 1] * inv
+    ux = np.where(safe, px * inv, 1.0)
+    uy = py * inv
     return ux, uy, d
+
+
+def _as_xy(z):
+    """(N, K) complex -> (N, K, 2) float view (x north = real, y east = imaginary)."""
+    return z.view(np.float64).reshape(z.shape + (2,))
+
+
+def _as_complex(poly):
+    """(N, K, 2) float -> (N, K) complex (a view when contiguous)."""
+    poly = np.ascontiguousarray(poly, dtype=float)
+    return poly.view(np.complex128)[..., 0]
+
+
+def _tvo_complex(p_rel, radius_sum, kappa, cap):
+    """tvo_polygons as (N, 4 + CAP_SEGMENTS) complex vertices."""
+    ux, uy, d = _frame(p_rel)
+    n = d.shape[0]
+    far = d > _TINY_RANGE
+    if far.all():
+        sin_l = np.minimum(radius_sum / d, 1.0)
+    else:
+        sin_l = np.where(far, np.minimum(radius_sum / np.where(far, d, 1.0), 1.0), 1.0)
+    cos_l = np.sqrt(np.maximum(1.0 - sin_l * sin_l, 0.0))
+    lam = np.arcsin(sin_l)
+    chord_r = np.sqrt(np.maximum(d * d - radius_sum * radius_sum, 0.0)) / kappa  # |T±|/κ
+    step = (2.0 / CAP_SEGMENTS) * lam
+    cap_r = np.maximum(cap, 2.0 * chord_r) / np.cos(0.5 * step)
+    # a chord too short to have an accurate direction is dropped (apex kept: the polygon only grows)
+    chord_r[chord_r < _REL_EDGE * cap_r] = 0.0
+    k = CAP_SEGMENTS + 3
+    ang = step[:, None] * _arange(CAP_SEGMENTS + 1) - lam[:, None]  # (N, S+1) about p̂
+    ca, sa, radii = np.empty((n, k)), np.empty((n, k)), np.empty((n, k))
+    ca[:, 1:-1] = np.cos(ang)
+    sa[:, 1:-1] = np.sin(ang)
+    ca[:, 0] = ca[:, -1] = cos_l
+    sa[:, -1] = sin_l
+    sa[:, 0] = -sin_l
+    radii[:, 1:-1] = cap_r[:, None]
+    radii[:, 0] = radii[:, -1] = chord_r
+    # rotate (ca, sa) from the p̂ frame to NED: p̂ = (ux, uy), n̂ = (−uy, ux)
+    ux, uy = ux[:, None], uy[:, None]
+    z = np.empty((n, k), dtype=np.complex128)
+    z.real = radii * (ca * ux - sa * uy)
+    z.imag = radii * (ca * uy + sa * ux)
+    return z
 
 
 def tvo_polygons(p_rel, radius_sum, kappa, cap):
@@ -117,24 +166,8 @@ def tvo_polygons(p_rel, radius_sum, kappa, cap):
     Vertices: chord end T−/κ, far-cap vertices from angle −λ to +λ about p̂ at cap/cos(δ/2), chord
     end T+/κ; λ = asin(R/D) the half cone angle, T± the tangent points at L = sqrt(D² − R²).
     """
-    ux, uy, d = _frame(p_rel)
-    far = d > _TINY_RANGE
-    sin_l = np.where(far, np.minimum(radius_sum / np.where(far, d, 1.0), 1.0), 1.0)
-    cos_l = np.sqrt(np.maximum(1.0 - sin_l * sin_l, 0.0))
-    lam = np.arcsin(sin_l)
-    chord_r = np.sqrt(np.maximum(d * d - radius_sum * radius_sum, 0.0)) / kappa  # |T±|/κ
-    step = 2.0 * lam / CAP_SEGMENTS
-    cap_r = np.maximum(cap, 2.0 * chord_r) / np.cos(0.5 * step)
-    # a chord too short to have an accurate direction is dropped (apex kept: the polygon only grows)
-    chord_r = np.where(chord_r < _REL_EDGE * cap_r, 0.0, chord_r)
-    ang = -lam[:, None] + step[:, None] * np.arange(CAP_SEGMENTS + 1)  # (N, S+1) about p̂
-    radii = np.concatenate([chord_r[:, None], np.broadcast_to(cap_r[:, None], ang.shape), chord_r[:, None]], axis=1)
-    ca = np.concatenate([cos_l[:, None], np.cos(ang), cos_l[:, None]], axis=1)
-    sa = np.concatenate([-sin_l[:, None], np.sin(ang), sin_l[:, None]], axis=1)
-    # rotate (ca, sa) from the p̂ frame to NED: p̂ = (ux, uy), n̂ = (−uy, ux)
-    x = radii * (ca * ux[:, None] - sa * uy[:, None])
-    y = radii * (ca * uy[:, None] + sa * ux[:, None])
-    return np.stack([x, y], axis=-1)
+    p_rel = np.asarray(p_rel, dtype=float).reshape(-1, 2)
+    return _as_xy(_tvo_complex(p_rel, np.asarray(radius_sum, dtype=float), kappa, np.asarray(cap, dtype=float)))
 
 
 def magnitude_expansion(speed, mu, cfg: TVOConfig):
@@ -168,18 +201,46 @@ def _arc_steps(cfg: TVOConfig) -> int:
     return max(1, math.ceil(dphi_max / cfg.arc_step - 1e-9))
 
 
+def _vb_complex(phi, lo, hi, dphi, steps):
+    """vb_polygons as (N, steps + 3) complex vertices, from the reported course φ."""
+    n = phi.shape[0]
+    delta = dphi / steps
+    ang = np.empty((n, steps + 3))
+    ang[:, 1:-1] = phi[:, None] + delta[:, None] * _arange(steps + 1)
+    ang[:, 0] = phi
+    ang[:, -1] = phi + dphi
+    radii = np.empty((n, steps + 3))
+    radii[:, 1:-1] = (hi / np.cos(0.5 * delta))[:, None]
+    radii[:, 0] = lo
+    radii[:, -1] = lo
+    z = np.empty((n, steps + 3), dtype=np.complex128)
+    z.real = radii * np.cos(ang)
+    z.imag = radii * np.sin(ang)
+    return z
+
+
 def vb_polygons(v_o, lo, hi, dphi, steps):
     """Convex CCW polygon (N, steps + 3, 2) containing the annular sector V_B (Eqs 13-14).
 
     [lo∠φ, ρ∠φ, ρ∠(φ+δ), …, ρ∠(φ+Δφ), lo∠(φ+Δφ)] with ρ = hi/cos(δ/2), δ = Δφ/steps.
     """
+    v_o = np.asarray(v_o, dtype=float).reshape(-1, 2)
     phi = np.arctan2(v_o[:, 1], v_o[:, 0])
-    delta = dphi / steps
-    rho = hi / np.cos(0.5 * delta)
-    ang = phi[:, None] + delta[:, None] * np.arange(steps + 1)
-    radii = np.concatenate([lo[:, None], np.broadcast_to(rho[:, None], ang.shape), lo[:, None]], axis=1)
-    ang = np.concatenate([phi[:, None], ang, (phi + dphi)[:, None]], axis=1)
-    return np.stack([radii * np.cos(ang), radii * np.sin(ang)], axis=-1)
+    n = phi.shape[0]
+    lo, hi, dphi = (np.broadcast_to(np.asarray(x, dtype=float), (n,)) for x in (lo, hi, dphi))
+    return _as_xy(_vb_complex(phi, lo, hi, dphi, steps))
+
+
+_ARANGE = {}
+
+
+def _arange(k):
+    """Cached float np.arange(k) (read only)."""
+    a = _ARANGE.get(k)
+    if a is None:
+        a = _ARANGE[k] = np.arange(k, dtype=float)
+        a.flags.writeable = False
+    return a
 
 
 def _next(poly):
@@ -187,11 +248,29 @@ def _next(poly):
     return np.concatenate([poly[:, 1:], poly[:, :1]], axis=1)
 
 
-def _bottom(poly):
-    """Index per row of the lowest (min y, then min x) vertex: where a CCW edge walk starts at angle 0."""
-    y = poly[..., 1]
+def _bottom(z):
+    """Index per row of the lowest (min y, then min x) vertex of complex rows: where a CCW edge walk starts."""
+    y = z.imag
     low = y <= y.min(axis=1, keepdims=True)
-    return np.argmin(np.where(low, poly[..., 0], np.inf), axis=1)
+    return np.argmin(np.where(low, z.real, np.inf), axis=1)
+
+
+def _minkowski_complex(a, b):
+    """minkowski_sum on (N, Ka), (N, Kb) complex vertex rows."""
+    n = a.shape[0]
+    rows = np.arange(n)
+    start = a[rows, _bottom(a)] + b[rows, _bottom(b)]
+    edges = np.concatenate([a[:, 1:], a[:, :1], b[:, 1:], b[:, :1]], axis=1)
+    edges[:, : a.shape[1]] -= a
+    edges[:, a.shape[1] :] -= b
+    ang = np.angle(edges)
+    ang[ang < 0.0] += 2.0 * math.pi  # [0, 2π) like np.mod(·, 2π)
+    order = np.argsort(ang, axis=1, kind="stable")
+    edges = np.take_along_axis(edges, order, axis=1)
+    out = np.empty_like(edges)
+    out[:, 0] = start
+    np.add(start[:, None], np.cumsum(edges[:, :-1], axis=1), out=out[:, 1:])
+    return out
 
 
 def minkowski_sum(a, b):
@@ -199,17 +278,27 @@ def minkowski_sum(a, b):
 
     Start at the sum of the two lowest vertices and walk all edges of both sorted by angle in [0, 2π).
     """
-    n = a.shape[0]
-    rows = np.arange(n)
-    start = a[rows, _bottom(a)] + b[rows, _bottom(b)]
-    edges = np.concatenate([_next(a) - a, _next(b) - b], axis=1)
-    ang = np.mod(np.arctan2(edges[..., 1], edges[..., 0]), 2.0 * math.pi)
-    order = np.argsort(ang, axis=1, kind="stable")
-    edges = np.take_along_axis(edges, order[..., None], axis=1)
-    out = np.empty_like(edges)
-    out[:, 0] = start
-    out[:, 1:] = start[:, None, :] + np.cumsum(edges[:, :-1], axis=1)
-    return out
+    return _as_xy(_minkowski_complex(_as_complex(a), _as_complex(b)))
+
+
+def _half_planes_complex(z):
+    """half_planes on (N, K) complex rows: normals (N, K) complex, offsets (N, K)."""
+    e = np.concatenate([z[:, 1:], z[:, :1]], axis=1)
+    e -= z
+    length = np.abs(e)
+    xy = _as_xy(z)
+    size = np.abs(xy).max(axis=(1, 2), initial=0.0)[:, None]
+    ok = length > np.maximum(_EDGE_EPS, _REL_EDGE * size)  # dropping a tiny edge only grows the polygon
+    if ok.all():
+        inv = 1.0 / length
+    else:
+        inv = np.where(ok, 1.0 / np.where(ok, length, 1.0), 0.0)
+    e *= -1j
+    e *= inv  # (e_y, −e_x)/|e|
+    offsets = (e.conj() * z).real
+    if not ok.all():
+        offsets[~ok] = np.inf
+    return e, offsets
 
 
 def half_planes(poly):
@@ -218,14 +307,8 @@ def half_planes(poly):
     An edge shorter than 1e-7 of the polygon's extent has no accurate direction; it gets n = 0,
     c = +inf (no constraint): the polygon then extends to its neighbours' lines, never shrinks.
     """
-    e = _next(poly) - poly
-    length = np.hypot(e[..., 0], e[..., 1])
-    size = np.abs(poly).max(axis=(1, 2), initial=0.0)[:, None]
-    ok = length > np.maximum(_EDGE_EPS, _REL_EDGE * size)  # dropping a tiny edge only grows the polygon
-    inv = np.where(ok, 1.0 / np.where(ok, length, 1.0), 0.0)
-    normals = np.stack([e[..., 1] * inv, -e[..., 0] * inv], axis=-1)
-    offsets = np.where(ok, np.einsum("nkd,nkd->nk", normals, poly), np.inf)
-    return normals, offsets
+    normals, offsets = _half_planes_complex(_as_complex(poly))
+    return _as_xy(normals), offsets
 
 
 def expanded_obstacles(
@@ -235,37 +318,42 @@ def expanded_obstacles(
     p_rel = np.asarray(p_rel, dtype=float).reshape(-1, 2)
     n = p_rel.shape[0]
     v_o = np.asarray(v_o, dtype=float).reshape(n, 2)
-    radius_sum = np.broadcast_to(np.asarray(radius_sum, dtype=float), (n,))
-    speed = np.hypot(v_o[:, 0], v_o[:, 1])
+    radius_sum = np.asarray(radius_sum, dtype=float)
+    radius_sum = radius_sum.reshape(n) if radius_sum.size == n else np.full(n, float(radius_sum))
+    vox, voy = v_o[:, 0], v_o[:, 1]
+    speed = np.hypot(vox, voy)
     kappa = float(cfg.kappa_s)
     if expand:
         mu = np.asarray(mu_comp, dtype=float).reshape(n)
         lo, hi = velocity_range(speed, mu, cfg)
         dphi = direction_expansion(mu, np.asarray(chi, dtype=float).reshape(n), np.asarray(v_rel_norm).reshape(n), cfg)
         steps = _arc_steps(cfg)
-        vb = vb_polygons(v_o, lo, hi, dphi, steps)
+        vb_z = _vb_complex(np.arctan2(voy, vox), lo, hi, dphi, steps)
         vb_max = hi / np.cos(0.5 * dphi / steps)
     else:
         lo = hi = speed
         dphi = np.zeros(n)
-        vb = v_o[:, None, :]
+        vb_z = (vox + 1j * voy)[:, None]
         vb_max = speed
     cap = CAP_FACTOR * (float(u_max) + vb_max) + radius_sum / kappa
-    tvo = tvo_polygons(p_rel, radius_sum, kappa, cap)
-    verts = minkowski_sum(tvo, vb) if expand else tvo + v_o[:, None, :]
-    normals, offsets = half_planes(verts)
+    tvo_z = _tvo_complex(p_rel, radius_sum, kappa, cap)
+    verts_z = _minkowski_complex(tvo_z, vb_z) if expand else tvo_z + vb_z
+    normals_z, offsets = _half_planes_complex(verts_z)
+    vb_mag = np.empty((n, 2))
+    vb_mag[:, 0] = lo
+    vb_mag[:, 1] = hi
     return Obstacles(
-        vertices=verts,
-        counts=np.full(n, verts.shape[1], dtype=np.int64),
-        normals=normals,
+        vertices=_as_xy(verts_z),
+        counts=np.full(n, verts_z.shape[1], dtype=np.int64),
+        normals=_as_xy(normals_z),
         offsets=offsets,
-        tvo=tvo,
-        vb=vb,
-        vb_mag=np.stack([np.broadcast_to(lo, (n,)), np.broadcast_to(hi, (n,))], axis=-1),
+        tvo=_as_xy(tvo_z),
+        vb=_as_xy(vb_z),
+        vb_mag=vb_mag,
         delta_phi=dphi,
         p_rel=p_rel,
         v_o=v_o,
-        radius_sum=np.array(radius_sum),
+        radius_sum=radius_sum.copy(),
         kappa=kappa,
     )
 
@@ -296,9 +384,8 @@ def avoid(
     tp = np.asarray(tgt.p, dtype=float).reshape(-1, 2)
     tv = np.asarray(tgt.v, dtype=float).reshape(-1, 2)
     tr = np.asarray(tgt.radius, dtype=float).reshape(-1)
-    scalars = np.array([own_psi, r_own, u_max])
-    if not (np.isfinite(scalars).all() and np.isfinite(own_p).all() and np.isfinite(own_v).all()
-            and np.isfinite(v_d).all() and np.isfinite(tp).all() and np.isfinite(tv).all() and np.isfinite(tr).all()):
+    if not (math.isfinite(own_psi + r_own + u_max) and np.isfinite(np.concatenate([own_p, own_v, v_d, tr])).all()
+            and np.isfinite(tp).all() and np.isfinite(tv).all()):
         for name, x in (("own_p", own_p), ("own_v", own_v), ("v_d", v_d), ("own_psi", own_psi), ("r_own", r_own),
                         ("u_max", u_max), ("targets.p", tp), ("targets.v", tv), ("targets.radius", tr)):
             _finite(name, x)
