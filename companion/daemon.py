@@ -26,6 +26,7 @@ zero. A failure (exception) exits through the failsafe stop.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import logging
 import math
@@ -238,6 +239,9 @@ class Daemon:
         self.sleep = sleep
         self.out = out or (lambda s: print(s, flush=True))
         self.method = load_method(cfg.method)
+        if cfg.route.speed_mps is not None:  # the route's own speed replaces the method's guidance u_d
+            g = dataclasses.replace(self.method.guidance, u_d_mps=cfg.route.speed_mps)
+            self.method = dataclasses.replace(self.method, guidance=g)
         self.boat = load_boat(cfg.boat)
         self.dt_us = max(1, round(self.method.control.dt_s * US))
         self.avoid_period_us = max(1, round(US / self.method.control.avoidance_rate_hz))

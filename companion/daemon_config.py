@@ -43,6 +43,7 @@ class RouteConfig:
     from_mission: bool = False  # download the mission (MISSION_REQUEST_LIST / MISSION_ITEM_INT)
     loop: bool = False  # closed loop: after the last waypoint back to the first
     start_at_position: bool = True  # the first leg starts at own position when the daemon starts
+    speed_mps: float | None = _p("m/s", 0.0, lo_open=True, default=None)  # desired speed; None: the method's u_d
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -107,7 +107,8 @@ def run_vehicle(args) -> int:
         server.run(args.duration)
     finally:
         server.close()
-    print(f"sitl vehicle: stopped at t = {server.t:.2f} s", file=sys.stderr, flush=True)
+    print(f"sitl vehicle: stopped at t = {server.t:.2f} s (world {server.world_time:.2f} s); longest step "
+          f"{server.max_step_wall * 1000:.1f} ms wall, fell behind {server.lagging} times", file=sys.stderr, flush=True)
     return 0
 
 

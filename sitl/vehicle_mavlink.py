@@ -86,6 +86,7 @@ class VehicleServer(InboundHandlers):
         self._out = out or (lambda s: print(s, flush=True))
         self._stop = False
         self.lagging = 0  # times the loop fell > 0.5 s behind the wall clock
+        self.max_step_wall = 0.0  # s: the longest step() in run()
         self.boot_wall = time.monotonic()
         self.counts: dict[str, int] = {}
         self.wait_driven = bool(wait_driven)
@@ -113,6 +114,8 @@ class VehicleServer(InboundHandlers):
 
     # ------------------------------------------------------------------ lifecycle
     def open(self) -> None:
+        from . import ais_encode  # noqa: F401 - import pyais now, not at the first AIS report
+
         for url in self.urls:
             conn = mavutil.mavlink_connection(url, source_system=self.sysid, source_component=self.compid,
                                               autoreconnect=True)
@@ -169,7 +172,9 @@ class VehicleServer(InboundHandlers):
                           "running slower", file=sys.stderr, flush=True)
                 self.lagging += 1
                 wall0, n0 = now, n
+            w = time.monotonic()
             self.step()
+            self.max_step_wall = max(self.max_step_wall, time.monotonic() - w)
             n += 1
 
     # ------------------------------------------------------------------ stepping
@@ -362,7 +367,7 @@ class VehicleServer(InboundHandlers):
             self._send_ais(v)
 
     def _send_ais(self, v: VesselState) -> None:
-        from . import ais_encode
+        from . import ais_encode  # imported in open(): pyais takes ~0.3 s to import, a stall mid-run
 
         lat, lon = ned_to_geodetic(v.x, v.y, self.world.origin)
         lat, lon = float(lat), float(lon)

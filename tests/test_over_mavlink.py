@@ -1,0 +1,80 @@
+"""`companion sim SCENARIO --over-mavlink`: the scenario as two real processes (sitl vehicle + companion run).
+
+One real run (sea_head_on_ship cut to 160 s, past the CPA at ~128 s, at speedup 6: ~30 s wall) through the
+CLI, checked like the lockstep run: no collision, the head-on passed port to port, the same JSON keys.
+The record -> RunLog conversion is checked on its own without processes.
+"""
+
+from __future__ import annotations
+
+import functools
+import json
+import math
+import shutil
+
+import pytest
+
+import sitl.mavlink_run as mr
+from companion import simcli
+from sitl.scenario import load_scenario
+
+DURATION = "160"
+
+
+def test_runlog_from_records_holds_decisions_and_cuts_at_the_goal():
+    sc = load_scenario("sea_head_on_ship")
+    header = {"own": {"id": 1, "radius": 2.0}, "targets": [
+        {"id": 257000001, "name": "SHIP", "radius": 30.0, "nav_status": 0, "active": False}]}
+    rows = [{"t": 0.5 * k, "own": [k, 0.0, 2.0, 0.0, 0.0, 2.0], "tgt": [[1500.0 - 5 * k, 0, -10, 0, math.pi, math.pi,
+                                                                          10]], "cmd": [0.1, 0.2]} for k in range(10)]
+    t0 = 3.0  # the vehicle's clock when the world started
+    dec = [{"t_ap": t0 - 0.2, "psi_d": 0.0, "u_d": 2.0, "psi_c": 0.0, "u_c": 2.0, "boxed": False, "goal": False,
+            "ids": [], "mu": []},
+           {"t_ap": t0 + 1.2, "psi_d": 0.1, "u_d": 2.0, "psi_c": 0.3, "u_c": 1.5, "boxed": True, "goal": False,
+            "ids": [257000001], "mu": [0.7]},
+           {"t_ap": t0 + 3.0, "psi_d": 0.1, "u_d": 2.0, "psi_c": 0.2, "u_c": 1.5, "boxed": False, "goal": True,
+            "ids": [257000001], "mu": [0.4]}]
+    log = mr.runlog_from_records(sc, "tvo", 101, header, t0, rows, dec)
+    assert log.goal_reached and log.goal_time_s == pytest.approx(3.0)
+    assert list(log.t) == [0.0, 0.5, 1.0, 1.5, 2.0, 2.5, 3.0]  # cut at the goal, as lockstep stops there
+    assert list(log.psi_c) == pytest.approx([0.0, 0.0, 0.0, 0.3, 0.3, 0.3, 0.2])  # held from one to the next
+    assert math.isnan(log.mu_comp[0, 0]) and log.mu_comp[3, 0] == 0.7 and log.mu_comp[6, 0] == 0.4
+    assert list(log.boxed_in) == [False, False, False, True, True, True, False]
+    assert log.targets[0].p[2].tolist() == [1490.0, 0.0] and log.own.p[2].tolist() == [2.0, 0.0]
+    assert log.route[0].tolist() == [0.0, 0.0] and log.route[-1].tolist() == [700.0, 0.0]
+
+
+def test_daemon_config_for_a_scenario_loads(tmp_path):
+    from companion.daemon_config import load_daemon_config
+
+    sc = load_scenario("sea_head_on_ship")
+    p = tmp_path / "d.toml"
+    p.write_text(mr.daemon_config_text(sc, "vo", 14551))
+    cfg = load_daemon_config(p)
+    assert cfg.pipeline_mode == "vo" and cfg.method == "default" and cfg.output.mode == "rc_override"
+    assert cfg.mavlink.position_hz == 5.0 and cfg.mavlink.attitude_hz == 25.0  # the scenario's sensor rates
+    assert cfg.origin is not None and not cfg.route.start_at_position and len(cfg.route.waypoints) == 2
+    assert cfg.takeover.mode == "always" and cfg.start.arm and cfg.start.set_mode
+
+
+@pytest.mark.interop
+@pytest.mark.skipif(shutil.which("sitl") is None, reason="`sitl` console script not installed")
+def test_head_on_over_mavlink_like_lockstep(tmp_path, monkeypatch, capsys):
+    monkeypatch.setattr(mr, "run_over_mavlink", functools.partial(mr.run_over_mavlink, speedup=6.0,
+                                                                  workdir=tmp_path / "run"))
+    out_m, out_l = tmp_path / "mavlink.json", tmp_path / "lockstep.json"
+    assert simcli.main(["sea_head_on_ship", "--over-mavlink", "--duration", DURATION, "--json", str(out_m)]) == 0
+    table = capsys.readouterr().out
+    print(table)
+    assert simcli.main(["sea_head_on_ship", "--duration", DURATION, "--json", str(out_l)]) == 0
+    m, lock = json.loads(out_m.read_text()), json.loads(out_l.read_text())
+    assert set(m) == set(lock)
+    assert [set(e) for e in m["encounters"]] == [set(e) for e in lock["encounters"]]
+    assert m["collisions"] == 0, table
+    (enc,) = m["encounters"]
+    assert enc["type"] == "head-on" and enc["rule"] == "Rule 14" and not enc["collision"]
+    assert enc["side"] == "port", enc  # the ship passed on own port side: port to port
+    assert m["violations"] == 0, table
+    assert "SHIP" in table and "Rule 14" in table
+    stats = json.loads((tmp_path / "run" / "daemon_stats.json").read_text())
+    print({k: stats[k] for k in ("loop_hz", "overruns", "latency_median_ms", "latency_p99_ms")})
