@@ -461,10 +461,10 @@ class Daemon:
             if self.cfg.output.mode == "rc_override" and tick is None:
                 tick = self.pipeline.step(own, targets)
             if t >= self._next_setpoint_us:
-                self._next_setpoint_us = t + self.setpoint_period_us
+                self._schedule_setpoint(t)
                 self._send(self._setpoint(t, own, tick))
         elif fs.neutral and t >= self._next_setpoint_us:
-            self._next_setpoint_us = t + self.setpoint_period_us
+            self._schedule_setpoint(t)
             self._neutral_failsafe()
         elif not fs.command and not fs.neutral:
             self._next_setpoint_us = t
@@ -475,6 +475,12 @@ class Daemon:
             self.stats.latency(self.now_us() - pos_rx)
         self._announce_values(t, fs.state)
         self._status(t)
+
+    def _schedule_setpoint(self, t: int) -> None:
+        """Next setpoint one period after the last one was due (not after this tick: on a 100 Hz tick grid a
+        50 Hz stream would otherwise slip to ~40 Hz); from now when a whole period was missed."""
+        nxt = self._next_setpoint_us + self.setpoint_period_us
+        self._next_setpoint_us = nxt if nxt > t else t + self.setpoint_period_us
 
     @staticmethod
     def _finite(own: OwnState) -> bool:

@@ -303,3 +303,27 @@ def runlog_from_records(scenario, method: str, seed: int, header: dict, t0_ap: f
         goal_time_s=goal_time, sim_time_s=float(t[-1]), wall_time_s=wall_time_s, loop_route=scenario.route_loop,
         extra={"decisions": len(dec), "t0_ap_s": t0_ap},
     )
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m sitl.mavlink_run SCENARIO [--port P]``: print the daemon config run_over_mavlink generates."""
+    import argparse
+
+    from .scenario import load_scenario
+
+    ap = argparse.ArgumentParser(prog="python -m sitl.mavlink_run",
+                                 description="print the companion run config for a scenario against sitl vehicle")
+    ap.add_argument("scenario")
+    ap.add_argument("--port", type=int, default=14551, help="UDP port the vehicle sends MAVLink to (udpout)")
+    ap.add_argument("--method", default="tvo", choices=MODES)
+    ap.add_argument("--mode", default="rc_override", choices=("rc_override", "guided_velocity", "attitude_target"))
+    ap.add_argument("--lat", type=float, default=ORIGIN[0])
+    ap.add_argument("--lon", type=float, default=ORIGIN[1])
+    args = ap.parse_args(argv)
+    print(daemon_config_text(load_scenario(args.scenario), args.method, args.port, output_mode=args.mode,
+                             origin=(args.lat, args.lon, 0.0)), end="")
+    return 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    raise SystemExit(main())

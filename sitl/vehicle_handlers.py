@@ -64,9 +64,22 @@ class InboundHandlers:
     def _handle(self, ep: _Endpoint, msg) -> None:
         t = msg.get_type()
         self.counts[t] = self.counts.get(t, 0) + 1
+        if t != "BAD_DATA" and not hasattr(msg, "target_system") and len(self.endpoints) > 1:
+            self._forward(ep, msg)
         h = getattr(self, "_on_" + t.lower(), None)
         if h is not None and (t == "HEARTBEAT" or self._for_us(msg)):
             h(ep, msg)
+
+    def _forward(self, src: _Endpoint, msg) -> None:
+        """Route a broadcast message (no target: HEARTBEAT, STATUSTEXT, NAMED_VALUE_FLOAT, ...) from one client
+        to the others, as ArduPilot forwards between its links, so a ground station sees the companion."""
+        buf = msg.get_msgbuf()
+        for ep in self.endpoints:
+            if ep is not src:
+                try:
+                    ep.conn.write(buf)
+                except (OSError, ConnectionError):
+                    pass
 
     def _ack(self, ep: _Endpoint, msg, command: int, result: int) -> None:
         self._send(ep, "command_ack", command, result, 0, 0, msg.get_srcSystem(), msg.get_srcComponent())

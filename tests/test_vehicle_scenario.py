@@ -141,3 +141,32 @@ def test_wait_driven_holds_the_world_then_records_the_truth(served, tmp_path):
     assert rows[0]["own"][:2] == [0.0, 0.0] and rows[0]["tgt"][0][:2] == [1500.0, 0.0]
     assert rows[-1]["tgt"][0][0] == pytest.approx(1500.0 - 10.0 * 3.0, abs=0.2)  # ship at 10 m/s from t0
     assert rows[-1]["own"][0] > 2.0 and rows[-1]["cmd"] == [pytest.approx(0.5), pytest.approx(0.5)]  # driven
+
+
+def test_broadcast_messages_are_routed_between_clients():
+    """A ground station on one endpoint sees the companion's STATUSTEXT sent on another, as ArduPilot routes."""
+    from companion.config import load_boat
+    from sitl.vehicle import BoatWorld
+
+    p1, p2 = free_udp_port(), free_udp_port()
+    gcs = mavutil.mavlink_connection(f"udpin:127.0.0.1:{p1}", source_system=255)
+    comp = mavutil.mavlink_connection(f"udpin:127.0.0.1:{p2}", source_system=1, source_component=191)
+    srv = VehicleServer(BoatWorld(load_boat("otter"), ORIGIN), [f"udpout:127.0.0.1:{p1}", f"udpout:127.0.0.1:{p2}"],
+                        out=lambda s: None)
+    srv.open()
+    try:
+        run(srv, 1.2, comp)  # heartbeats reach both: the companion's socket learns the vehicle's address
+        drain(gcs)
+        comp.mav.statustext_send(6, b"companion active: hello")
+        comp.mav.param_request_read_send(1, 1, b"WP_SPEED", -1)  # targeted at the vehicle: not forwarded
+        got = []
+        for _ in range(20):
+            srv.step()
+            got += drain(gcs)
+        texts = [m.text for m in got if m.get_type() == "STATUSTEXT"]
+        assert "companion active: hello" in texts
+        assert not any(m.get_type() == "PARAM_REQUEST_READ" for m in got)
+    finally:
+        srv.close()
+        gcs.close()
+        comp.close()
