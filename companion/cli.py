@@ -20,6 +20,20 @@ def _cmd_sim(args: argparse.Namespace, rest: list[str]) -> int:
     return simcli.main(rest)
 
 
+def _cmd_table2(args: argparse.Namespace, rest: list[str]) -> int:
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parent.parent / "tools" / "table2.py"
+    spec = importlib.util.spec_from_file_location("table2_tool", path)
+    if spec is None or not path.exists():
+        print(f"companion table2: {path} not found (a source checkout is needed)", file=sys.stderr)
+        return 2
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod.main(rest)
+
+
 def _cmd_run(args: argparse.Namespace, rest: list[str]) -> int:
     from companion import daemon
 
@@ -30,6 +44,7 @@ COMMANDS = {
     "run": (_cmd_run, "run the companion daemon against an autopilot (MAVLink) and AIS"),
     "sim": (_cmd_sim, "run a scenario in lockstep (or over MAVLink) and report encounters"),
     "bench": (_cmd_bench, "time avoidance and control ticks"),
+    "table2": (_cmd_table2, "the paper's Table 2: star scenario, all three methods, N encounters (tools/table2.py)"),
 }
 
 

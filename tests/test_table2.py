@@ -1,0 +1,46 @@
+"""Table 2 (Fig 12, the star scenario) at reduced scale, through tools/table2.py.
+
+The full run (100 encounters per method, all three methods) takes minutes and is a tool, not a test:
+``python tools/table2.py`` (numbers in the commit log / report). Here: the proposed method over >= 20
+encounters must have no collision (the paper: 0 in 100) and meet the scenario's [expect] block, and the
+tool must produce the paper-style table for all three methods on the same seeds.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+from pathlib import Path
+
+import pytest
+
+from sitl.scenario import load_scenario
+
+_TOOL = Path(__file__).resolve().parent.parent / "tools" / "table2.py"
+_spec = importlib.util.spec_from_file_location("table2_tool", _TOOL)
+table2_tool = importlib.util.module_from_spec(_spec)
+_spec.loader.exec_module(table2_tool)
+
+
+@pytest.mark.slow
+def test_tvo_has_no_collision_over_20_star_encounters():
+    sc = load_scenario(table2_tool.SCENARIO)
+    res = table2_tool.run_table2(20, seed=sc.seed, methods=("tvo",))
+    tvo = res["tvo"]
+    assert tvo["n_encounters"] >= 20
+    assert tvo["collisions"] == 0, tvo["encounters"]
+    assert tvo["success_pct"] == 100.0
+    runs = res["meta"]["runs_per_method"]
+    if sc.expect.min_encounters is not None:  # the scenario's own [expect], per run
+        assert tvo["n_encounters"] >= sc.expect.min_encounters * runs
+    assert res["meta"]["speed_x_real_time"] > 0
+
+
+def test_tool_prints_the_paper_table_for_all_three_methods(capsys):
+    # short runs (the first star encounters open at ~60 s): the table's shape and the seeds, not the numbers
+    assert table2_tool.main(["--encounters", "1", "--seed", "3", "--duration", "120", "--quiet"]) == 0
+    out = capsys.readouterr().out
+    for label in ("Velocity Obstacle (VO)", "VO with COLREGS Blindly Obeyed", "Proposed Method (TVO)"):
+        assert label in out
+    assert "Number of encounters" in out and "Successful percentage" in out
+    assert "sim speed: x" in out and "hard enough" in out
+    assert "seeds 3..3" in out
