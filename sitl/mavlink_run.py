@@ -10,7 +10,7 @@ setpoints (``output_mode``, rc_override by default). Both processes run ``K`` ti
   at its initial state until the daemon has armed it and sent its first setpoint, so the run starts like
   the lockstep one; it stops after ``duration_s`` of world time.
 - Daemon: a generated config (``daemon_config_text``): method and boat of the scenario, ``pipeline_mode`` =
-  ``method``, the own route (`sitl.runner.own_route`) as lat/lon around the vehicle's origin, which is also
+  ``method``, the own route (`Scenario.make_route`) as lat/lon around the vehicle's origin, which is also
   the daemon's configured origin, ``takeover = always``, set mode and arm at start, telemetry rates = the
   scenario's sensor rates. ``--decisions decisions.jsonl`` records its decisions on the vehicle's clock.
 - The RunLog: the vehicle's true trajectories (own ship and traffic) on the scenario's log period, the
@@ -40,7 +40,6 @@ from companion.analysis.runlog import RunLog, VesselTrack
 from companion.core.geometry import ned_to_geodetic
 from companion.core.pipeline import MODES
 
-from .runner import own_route
 from .truth_log import read_jsonl, read_truth
 from .vehicle import free_udp_port
 
@@ -58,7 +57,7 @@ def _finite_rate(hz: float, default: float) -> float:
 def daemon_config_text(scenario, method: str, mavlink_port: int, *, output_mode: str = "rc_override",
                        origin: tuple[float, float, float] = ORIGIN, setpoint_hz: float = 50.0) -> str:
     """The `companion run` configuration for ``scenario`` against a vehicle sending to ``mavlink_port``."""
-    route = own_route(scenario)
+    route = scenario.make_route()
     wps = [ned_to_geodetic(float(n), float(e), origin) for n, e in route.waypoints]
     wps_toml = ", ".join(f"[{float(lat)!r}, {float(lon)!r}]" for lat, lon in wps)
     s = scenario.sensors
@@ -298,7 +297,7 @@ def runlog_from_records(scenario, method: str, seed: int, header: dict, t0_ap: f
                for j, m in enumerate(tgt_meta)]
     return RunLog(
         scenario=scenario.name, method=method, seed=seed, t=t, own=own_track, targets=targets,
-        route=np.asarray(own_route(scenario).waypoints, dtype=float), psi_d=psi_d, u_d=u_d, psi_c=psi_c, u_c=u_c,
+        route=np.asarray(scenario.make_route().waypoints, dtype=float), psi_d=psi_d, u_d=u_d, psi_c=psi_c, u_c=u_c,
         u=own[:, 5].copy(), mu_comp=mu, thrust_cmd=cmd, boxed_in=boxed, goal_reached=math.isfinite(goal_time),
         goal_time_s=goal_time, sim_time_s=float(t[-1]), wall_time_s=wall_time_s, loop_route=scenario.route_loop,
         extra={"decisions": len(dec), "t0_ap_s": t0_ap},

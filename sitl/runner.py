@@ -45,7 +45,7 @@ class _ActiveBrain:
         return self.decision.u_c, self.decision.psi_c
 
 
-def _active_factory(scenario: Scenario, method_cfg: MethodConfig, mode: str) -> Callable[[VesselSpec], _ActiveBrain]:
+def active_factory(scenario: Scenario, method_cfg: MethodConfig, mode: str) -> Callable[[VesselSpec], _ActiveBrain]:
     def make(spec: VesselSpec) -> _ActiveBrain:
         b: ActiveSpec = spec.behaviour  # type: ignore[assignment]
         mcfg = load_method(b.method) if b.method else method_cfg
@@ -57,14 +57,6 @@ def _active_factory(scenario: Scenario, method_cfg: MethodConfig, mode: str) -> 
         return _ActiveBrain(Pipeline(mcfg, boat, route, mode=mode))
 
     return make
-
-
-def own_route(scenario: Scenario) -> Route:
-    """The own ship's route: from the start through the waypoints (a loop route as it is)."""
-    wps = scenario.route_waypoints()
-    if not scenario.route_loop:
-        wps = np.vstack([np.asarray(scenario.own.start, dtype=float).reshape(1, 2), wps])
-    return Route(wps, loop=scenario.route_loop)
 
 
 def run_lockstep(
@@ -82,14 +74,10 @@ def run_lockstep(
         raise ValueError(f"method: {method!r} is not one of {', '.join(MODES)}")
     wall0 = time.perf_counter()
     seed = scenario.seed if seed is None else seed
-    mcfg = method_cfg or scenario.method_config()
-    if scenario.own.u_d_mps is not None:
-        from dataclasses import replace
-
-        mcfg = replace(mcfg, guidance=replace(mcfg.guidance, u_d_mps=scenario.own.u_d_mps))
+    mcfg = method_cfg or scenario.own_method_config()
     boat_profile = scenario.boat_profile()
-    pipeline = Pipeline(mcfg, boat_profile, own_route(scenario), mode=method)
-    world = scenario.make_world(seed, decide_factory=_active_factory(scenario, mcfg, method),
+    pipeline = Pipeline(mcfg, boat_profile, scenario.make_route(), mode=method)
+    world = scenario.make_world(seed, decide_factory=active_factory(scenario, mcfg, method),
                                 own_radius=boat_profile.hull.radius_m)
     psi0 = scenario.own_heading()
     boat = SimBoat(boat_profile, eta0=(scenario.own.start[0], scenario.own.start[1], psi0),

@@ -149,10 +149,20 @@ class Scenario:
         return (method_cfg or self.method_config()).guidance.u_d_mps
 
     def make_route(self):
-        """``companion.core.guidance.Route`` of the own route (imported lazily)."""
+        """The own ship's ``companion.core.guidance.Route``: from the start through the waypoints (a loop as it is)."""
         from companion.core.guidance import Route
 
-        return Route(self.route_waypoints(), loop=self.route_loop)
+        wps = self.route_waypoints()
+        if not self.route_loop:
+            wps = np.vstack([np.asarray(self.own.start, dtype=float).reshape(1, 2), wps])
+        return Route(wps, loop=self.route_loop)
+
+    def own_method_config(self):
+        """The own ship's method config: the scenario's, with ``own.u_d_mps`` applied when given."""
+        mcfg = self.method_config()
+        if self.own.u_d_mps is not None:
+            mcfg = dataclasses.replace(mcfg, guidance=dataclasses.replace(mcfg.guidance, u_d_mps=self.own.u_d_mps))
+        return mcfg
 
     def make_world(
         self,

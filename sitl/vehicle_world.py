@@ -122,7 +122,7 @@ class ScenarioWorld:
     """A scenario file's world as `sitl.runner.run_lockstep` builds it, at ``origin``.
 
     The own boat (``SimBoat`` of the scenario's profile, its start state), the environment, and the traffic
-    with active vessels running their own `Pipeline` (``sitl.runner._active_factory``, method
+    with active vessels running their own `Pipeline` (``sitl.runner.active_factory``, method
     ``traffic_method``) are stepped in the runner's order (environment, boat, traffic). The own route is
     preloaded as the mission; traffic is reported by the scenario's AIS model (intervals, noise, latency);
     own telemetry comes through the scenario's `SensorModel` (``sensed``).
@@ -131,7 +131,7 @@ class ScenarioWorld:
     def __init__(self, scenario, origin: tuple[float, float, float], seed: int | None = None,
                  traffic_method: str = "tvo"):
         from .plant import SimBoat
-        from .runner import _active_factory  # the lockstep runner's factory: same brains for active vessels
+        from .runner import active_factory  # the lockstep runner's factory: same brains for active vessels
 
         self.scenario = scenario
         self.origin = (float(origin[0]), float(origin[1]), float(origin[2]))
@@ -139,7 +139,7 @@ class ScenarioWorld:
         profile = scenario.boat_profile()
         self.own_radius = profile.hull.radius_m
         self.sim = scenario.make_world(self.seed, own_radius=self.own_radius,
-                                       decide_factory=_active_factory(scenario, own_method_config(scenario),
+                                       decide_factory=active_factory(scenario, scenario.own_method_config(),
                                                                       traffic_method))
         x0, y0 = scenario.own.start[:2]
         self.boat = SimBoat(profile, (x0, y0, scenario.own_heading()), (scenario.own.speed_mps, 0.0, 0.0))
@@ -221,16 +221,6 @@ class ScenarioWorld:
                 float(s.psi_d[i]), float(s.u_d[i])] for i in range(len(s.ids))]
         return {"t": self.t_us / 1e6, "own": [float(p[0]), float(p[1]), float(v[0]), float(v[1]), float(b.psi),
                                             float(b.u)], "tgt": tgt}
-
-
-def own_method_config(scenario):
-    """The own ship's method config as `run_lockstep` uses it (the scenario's, with own.u_d_mps applied)."""
-    import dataclasses
-
-    mcfg = scenario.method_config()
-    if scenario.own.u_d_mps is not None:
-        mcfg = dataclasses.replace(mcfg, guidance=dataclasses.replace(mcfg.guidance, u_d_mps=scenario.own.u_d_mps))
-    return mcfg
 
 
 def parse_vessel(spec: str) -> VesselState:
