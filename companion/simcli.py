@@ -29,6 +29,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--plot", metavar="FILE.png", help="write the trajectory chart (and FILE_timeseries.png)")
     p.add_argument("--over-mavlink", action="store_true",
                    help="run as two processes (sitl vehicle + companion daemon) over UDP on 127.0.0.1")
+    p.add_argument("--speedup", type=float, default=6.0,
+                   help="with --over-mavlink: run the vehicle and the daemon's clock K times faster (default 6)")
+    p.add_argument("--output-mode", choices=("rc_override", "guided_velocity", "attitude_target"),
+                   default="rc_override", help="with --over-mavlink: how the daemon drives the boat")
     p.add_argument("--quiet", action="store_true", help="no encounter table, summary only")
     p.add_argument("--list", action="store_true", help="list the shipped scenarios and exit")
     return p
@@ -108,7 +112,8 @@ def _run_one(scenario, args, seed):
     if args.over_mavlink:
         from sitl.mavlink_run import run_over_mavlink
 
-        return run_over_mavlink(scenario, method=args.method, seed=seed, duration_s=args.duration)
+        return run_over_mavlink(scenario, method=args.method, seed=seed, duration_s=args.duration,
+                                speedup=args.speedup, output_mode=args.output_mode)
     from sitl.runner import run_lockstep
 
     bar = None
