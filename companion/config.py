@@ -97,6 +97,11 @@ class ColregsConfig:
     # opens (and freezes its class) thousands of seconds before the meeting; the TOMLs use kappa.
     open_tcpa_s: float = _p("s", 0.0, lo_open=True, default=math.inf)
     t_act_s: float = _p("s", 0.0)  # stand-on may act once TCPA <= t_act (Rule 17(b))
+    # stand-on (ours, core/pipeline.py): while TCPA > t_act own ship stands on (the target's obstacle does not
+    # move v_d) unless keeping v_d would bring it within d1 of the target in <= this time (then act: a breach)
+    standon_danger_s: float = _p("s", 0.0, default=0.0)
+    # ... and releases when its TCPA estimate + this <= t_act (estimation noise; the analysis uses the true TCPA)
+    standon_guard_s: float = _p("s", 0.0, default=0.0)
     standon_course_tol_deg: float = _p("deg", 0.0, 180.0)
     standon_speed_tol_mps: float = _p("m/s", 0.0)
     # head-on: a course/heading up to this far to port of psi_d is not a turn to port (hard filter and analysis)

@@ -165,6 +165,24 @@ def test_encounter_book_vectorised_and_lost():
     assert book.update([], [], [], [], [], 16.0).shape == (0,)
 
 
+def test_encounter_book_stand_on_release_is_latched():
+    """Open stand-on encounters are stood on until released (the pipeline: TCPA <= t_act or danger), then not."""
+    book = cr.EncounterBook(CFG)
+    t_act = CFG.t_act_s
+    book.update([5, 6], [E.CROSSING_STAND_ON, E.OVERTAKEN], [0.9, 0.9], [t_act + 20, t_act + 20], [40, 40], 16.0, 0)
+    assert book.standing_on([5, 6, 99]).tolist() == [True, True, False]
+    book.release([5], 1, "t_act")
+    book.release([5], 2, "danger")  # first release wins
+    assert book.standing_on([5, 6]).tolist() == [False, True]
+    assert (book.open[5].released_us, book.open[5].released_by) == (1, "t_act")
+    book.update([5, 6], [E.NONE, E.NONE], [0.9, 0.9], [t_act + 5, t_act + 18], [30, 38], 16.0, 2)
+    assert book.standing_on([5, 6]).tolist() == [False, True]  # latched while the encounter is open
+    # give-way classes never stand on
+    book.update([7], [E.CROSSING_GIVE_WAY], [0.9], [30.0], [40.0], 16.0, 4)
+    assert book.standing_on([7]).tolist() == [False]
+    assert cr.may_act([t_act, t_act + 1e-9, float("nan")], CFG).tolist() == [True, False, False]
+
+
 # --------------------------------------------------------------------------- hard filter
 
 
@@ -337,6 +355,10 @@ def test_judge_stand_on_deviation_only_counts_before_t_act():
         u = np.where(t < 5, 0.1, 0.5)  # slowed down early
         v = _judge(kind, own_p, own_v, tgt_p, tgt_v, own_psi=psi_ok, own_u=u, **kw)
         assert v.violated and "speed" in v.rule
+    # after TCPA first reached t_act, own ship's manoeuvre lengthens the TCPA again: released, not a violation
+    tc_back = np.where(t < 31, 40.0 - t, 30.0)
+    psi_after = np.where(t >= 31, D(30), 0.0)
+    assert not _judge(E.CROSSING_STAND_ON, own_p, own_v, tgt_p, tgt_v, own_psi=psi_after, tcpa=tc_back).violated
     # on a circle: guidance psi_d turns and own follows it: no violation
     psi_d = np.radians(np.linspace(0, -90, t.size))
     assert not _judge(

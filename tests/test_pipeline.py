@@ -120,3 +120,44 @@ def test_exit_class_port_starboard_and_under_the_truncation():
     assert exit_class(v, obs)[:, 0].tolist() == [0, 1, -1, 0, 0]
     assert exit_class(v, SimpleNamespace(p_rel=np.zeros((0, 2)), v_o=np.zeros((0, 2)),
                                          radius_sum=np.zeros(0))).shape == (5, 0)
+
+
+def _from_port(d):
+    """Target d m north and d m east of own (heading east), southbound at 0.5 m/s: collision at TCPA = d/0.5 s."""
+    return TargetSet.of([42], [[d, d]], [[-0.5, 0.0]], [2.5])
+
+
+def test_stand_on_keeps_v_d_until_t_act_then_acts():
+    """Rule 17: a crossing stand-on target whose obstacle holds v_d is stood on while TCPA > t_act (DESIGN §5)."""
+    c = METHOD.colregs
+    tcpa0 = c.t_act_s + c.standon_guard_s  # just above the release; contact within kappa: the obstacle holds v_d
+    for mode, stands_on in (("vo", False), ("tvo", True)):
+        pipe = Pipeline(METHOD, BOAT, _route(), mode=mode)
+        d = pipe.step(_own(0), _from_port(0.5 * tcpa0)).diagnostics
+        assert d.encounter == ("crossing_stand_on",) and d.tcpa[0] == pytest.approx(tcpa0)
+        assert (d.v_r == pytest.approx(d.v_d)) is stands_on, mode
+        assert d.active.tolist() == [not stands_on]
+        if mode == "tvo":
+            assert pipe.encounters.standing_on([42]).tolist() == [True]
+    # TCPA <= t_act: released (latched), the obstacle moves v_d again
+    d = pipe.step(_own(US), _from_port(0.25 * c.t_act_s)).diagnostics
+    assert d.active.tolist() == [True] and d.v_r != pytest.approx(d.v_d)
+    assert pipe.encounters.open[42].released_by == "t_act"
+
+
+def test_stand_on_is_abandoned_when_dangerous():
+    danger = dataclasses.replace(METHOD, colregs=dataclasses.replace(METHOD.colregs, standon_danger_s=30.0))
+    pipe = Pipeline(danger, BOAT, _route())
+    d = pipe.step(_own(0), _from_port(0.5 * (METHOD.colregs.t_act_s + METHOD.colregs.standon_guard_s))).diagnostics
+    assert d.encounter == ("crossing_stand_on",) and d.active.tolist() == [True]
+    assert pipe.encounters.open[42].released_by == "danger"
+
+
+def test_stand_on_does_not_stop_avoiding_a_give_way_target():
+    """v_d must move for a head-on target anyway: then the stood-on target's obstacle counts as well."""
+    pipe = Pipeline(METHOD, BOAT, _route())
+    d0 = 0.5 * (METHOD.colregs.t_act_s + METHOD.colregs.standon_guard_s)
+    both = TargetSet.of([42, 43], [[d0, d0], [0.0, 14.0]], [[-0.5, 0.0], [0.0, -0.3]], [2.5, 2.0])
+    d = pipe.step(_own(0), both).diagnostics
+    assert d.encounter == ("crossing_stand_on", "head_on")
+    assert d.v_r != pytest.approx(d.v_d) and d.active[1]

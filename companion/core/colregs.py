@@ -158,6 +158,10 @@ class EncounterRecord:
     opened_us: int | None
     closed_us: int | None = None
     closed_by: str = ""  # 'cpa' (TCPA ≤ 0 and range > d2) or 'lost' (target no longer reported)
+    # stand-on classes: when own ship was released from standing on (None: still standing on) and why:
+    # 't_act' (TCPA ≤ t_act, Rule 17(b), ``may_act``) or 'danger' (the pipeline's danger test, a flexible breach)
+    released_us: int | None = None
+    released_by: str = ""
 
 
 def opens(mu_comp, tcpa, cfg: ColregsConfig) -> np.ndarray:
@@ -176,6 +180,19 @@ def opens(mu_comp, tcpa, cfg: ColregsConfig) -> np.ndarray:
     tc = np.asarray(tcpa, dtype=float)
     with np.errstate(invalid="ignore"):
         return (mu >= cfg.mu_on) & (tc > 0.0) & (tc <= cfg.open_tcpa_s)
+
+
+def may_act(tcpa, cfg: ColregsConfig) -> np.ndarray:
+    """Rule 17(b): a stand-on vessel may act once TCPA ≤ t_act, the one definition for avoidance and analysis.
+
+    The first time this holds in an encounter releases own ship from standing on for the rest of that
+    encounter (the pipeline latches it with ``EncounterBook.release``; ``judge_encounter`` judges only the
+    samples before it): once
+    it has acted, its own manoeuvre changes the TCPA (turning away lengthens it), which is not a new
+    obligation to stand on. NaN gives False.
+    """
+    with np.errstate(invalid="ignore"):
+        return np.asarray(tcpa, dtype=float) <= cfg.t_act_s
 
 
 def closes(tcpa, rng, d2) -> np.ndarray:
@@ -228,6 +245,21 @@ class EncounterBook:
         rec.closed_us, rec.closed_by = t_us, why
         self.closed.append(rec)
         del self.open[rec.target_id]
+
+    def standing_on(self, ids) -> np.ndarray:
+        """(N,) bool: an open stand-on encounter (crossing stand-on, overtaken) not yet released (Rule 17(a)(i))."""
+        out = []
+        for tid in np.asarray(ids, dtype=np.int64).reshape(-1).tolist():
+            rec = self.open.get(tid)
+            out.append(rec is not None and rec.kind.stands_on and rec.released_us is None)
+        return np.array(out, dtype=bool)
+
+    def release(self, ids, t_us: int | None, why: str) -> None:
+        """Release own ship from standing on for these targets' open encounters (latched until they close)."""
+        for tid in np.asarray(ids, dtype=np.int64).reshape(-1).tolist():
+            rec = self.open.get(tid)
+            if rec is not None and rec.released_us is None:
+                rec.released_us, rec.released_by = t_us, why
 
     def kind(self, target_id: int) -> Encounter:
         """Current class of one target's encounter (NONE when none is open)."""
@@ -410,8 +442,9 @@ def judge_encounter(
       heading was more than port_turn_tol to port of ψ_d at any sample with TCPA > 0;
     - CROSSING_GIVE_WAY, RULE18_GIVE_WAY: violated if own crossed ahead of the target's bow (``crossed_ahead``);
     - OVERTAKING, NONE: never (either side is allowed);
-    - CROSSING_STAND_ON, OVERTAKEN: violated if, at any sample with TCPA > t_act, |wrap(ψ − ψ_d)| >
-      standon_course_tol or |u − u_d| > standon_speed_tol.
+    - CROSSING_STAND_ON, OVERTAKEN: violated if, at any sample before the first with TCPA ≤ t_act
+      (``may_act``: from then on Rule 17(b) lets own ship act), |wrap(ψ − ψ_d)| > standon_course_tol or
+      |u − u_d| > standon_speed_tol.
     """
     kind = Encounter(int(kind))
     own_p = np.asarray(own_p, dtype=float).reshape(-1, 2)
@@ -441,7 +474,7 @@ def judge_encounter(
         return Verdict(False, kind.rule)
     # stand-on (crossing or overtaken)
     speed = np.hypot(own_v[:, 0], own_v[:, 1]) if own_u is None else np.asarray(own_u, dtype=float).reshape(n)
-    early = tc > cfg.t_act_s
+    early = ~np.logical_or.accumulate(may_act(tc, cfg))  # before own ship may act (latched, as EncounterBook)
     bad_course = np.abs(_wrap(own_psi - psi_d)) > cfg.standon_course_tol
     bad_speed = np.abs(speed - u_d) > cfg.standon_speed_tol_mps
     if np.any(early & (bad_course | bad_speed)):

@@ -23,7 +23,7 @@ from companion.core.control import Controller
 from companion.core.geometry import wrap_angle
 from companion.core.guidance import GuidanceOutput, LOSGuidance, Route
 from companion.core.risk import assess, d1_d2
-from companion.core.selection import Reachable, select_velocity
+from companion.core.selection import Reachable, Selection, select_velocity, time_to_collision
 from companion.core.tvo import expanded_obstacles
 from companion.core.types import Diagnostics, OwnState, TargetSet, ThrusterCommand
 
@@ -137,8 +137,15 @@ class Pipeline:
             candidate_filter = colregs.hard_filter(own_p, own.psi, own_v, targets.p, targets.v, encounter, v_d,
                                                    cfg.colregs)
         reachable = Reachable(u_max=u_max, heading=own.psi, sector_half_width=tcfg.sector)
-        sel = select_velocity(v_d, obstacles, reachable, candidate_filter)
-        sel = self._keep_exits(sel, v_d, obstacles, reachable, candidate_filter, targets, risk.tcpa)
+        # Rule 17, flexibly obeyed (tvo only): targets own ship stands on for keep v_R = v_d where they alone
+        # would move it; otherwise (v_d must move anyway) every obstacle counts.
+        stand_on = self._stand_on(v_d, p_rel, targets, d1, own.t_us) if self.mode == "tvo" else None
+        if stand_on is not None and stand_on.any() and self._v_d_free_but(v_d, obstacles, reachable, stand_on):
+            sel = Selection(v_r=v_d.copy(), active=np.zeros(len(targets), dtype=bool), boxed_in=False,
+                            candidates=1, ttc=math.inf)
+        else:
+            sel = select_velocity(v_d, obstacles, reachable, candidate_filter)
+            sel = self._keep_exits(sel, v_d, obstacles, reachable, candidate_filter, targets, risk.tcpa)
         v_r = np.asarray(sel.v_r, dtype=float)
 
         # Eq 22: v_R is over ground; u and psi are through the water (DESIGN §4).
@@ -166,6 +173,47 @@ class Pipeline:
             goal_reached=bool(g.done),
         )
         return Decision(v_r=v_r, u_c=u_c, psi_c=psi_c, diagnostics=diag)
+
+    def _stand_on(self, v_d, p_rel, targets: TargetSet, d1, t_us: int) -> np.ndarray:
+        """(N,) bool: targets own ship stands on for this tick (Rule 17(a)(i), DESIGN §5; the paper's "flexibly").
+
+        A target in an open stand-on encounter (crossing stand-on, overtaken) is stood on until own ship may
+        act, TCPA ≤ t_act (``colregs.may_act``, the test the analysis judges by). The TCPA here is the one of
+        standing on (own velocity v_d, the reported target velocity), plus ``colregs.standon_guard_s``: the
+        estimate is noisy (±1-2 s at paper scale from own speed and heading ripple), and releasing on a low
+        estimate would turn own ship while the true TCPA is still above t_act.
+        Standing on is abandoned early (a deliberate, counted breach, Rule 2(b)) when it is dangerous: keeping
+        v_d would bring the target within d1 = r_R + r_o (+ d1_extra) in ``colregs.standon_danger_s`` seconds
+        or less (closed-form time to contact; a slow overtaker is within d1 long before its TCPA reaches
+        t_act). Both releases are latched for the rest of the encounter (``EncounterBook.release``).
+        """
+        hold = self.encounters.standing_on(targets.ids)
+        if not hold.any():
+            return hold
+        ccfg = self.method.colregs
+        idx = np.flatnonzero(hold)
+        w = v_d[None, :] - targets.v[idx]  # v_A|B when standing on
+        ww = np.einsum("ij,ij->i", w, w)
+        tcpa = np.where(ww > 0.0, np.einsum("ij,ij->i", p_rel[idx], w) / np.where(ww > 0.0, ww, 1.0), np.inf)
+        act = colregs.may_act(tcpa + ccfg.standon_guard_s, ccfg)
+        radius = np.broadcast_to(np.asarray(d1, dtype=float), (len(targets),))[idx]
+        danger = ~act & (time_to_collision(v_d[None], p_rel[idx], targets.v[idx], radius)[0] <= ccfg.standon_danger_s)
+        self.encounters.release(targets.ids[idx[act]], t_us, "t_act")
+        self.encounters.release(targets.ids[idx[danger]], t_us, "danger")
+        hold[idx[act | danger]] = False
+        return hold
+
+    @staticmethod
+    def _v_d_free_but(v_d, obstacles, reachable: Reachable, skip: np.ndarray) -> bool:
+        """Whether v_d is reachable and outside every obstacle except those in ``skip`` (N,) bool."""
+        if math.hypot(v_d[0], v_d[1]) > reachable.u_max + 1e-9:
+            return False
+        if math.hypot(v_d[0], v_d[1]) > 1e-9 and abs(wrap_angle(math.atan2(v_d[1], v_d[0]) - reachable.heading)) > (
+            reachable.sector_half_width
+        ):
+            return False
+        inside = obstacles.inside(v_d[None])[0]
+        return not bool(np.any(inside & ~skip))
 
     def _keep_exits(self, sel, v_d, obstacles, reachable, candidate_filter, targets: TargetSet, tcpa):
         """Selection hysteresis (ours): keep the previous decision's way out of each obstacle when it costs little.
