@@ -12,7 +12,7 @@ import logging
 from collections.abc import Callable
 
 from companion.core.types import Diagnostics, OwnState
-from companion.links.mavlink import ROVER_MODES, MavlinkLink, mav
+from companion.links.mavlink import MavlinkLink
 from companion.links.mavlink_out import Output, Setpoint
 
 log = logging.getLogger("companion.daemon")
@@ -29,12 +29,6 @@ def make_setpoint(mode: str, t: int, own: OwnState, tick, diag: Diagnostics | No
     return Setpoint(t, u_c=diag.u_c, psi_c=diag.psi_c, psi_c_dot=psi_c_dot, psi=own.psi)
 
 
-def set_mode_nowait(link: MavlinkLink, name: str) -> None:
-    """DO_SET_MODE without waiting for the ack (the loop never blocks); the heartbeat confirms it."""
-    link.mav.command_long_send(link.target_system, link.target_component, mav.MAV_CMD_DO_SET_MODE, 0,
-                               mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, ROVER_MODES[name], 0, 0, 0, 0, 0)
-
-
 def do_action(kind: str, arg: str, t: int, *, link: MavlinkLink, output: Output | None, output_mode: str,
               next_mission_seq: Callable[[], int | None], statustext: Callable[..., None]) -> None:
     """One `companion.failsafe.Action`: ``set_mode`` (arg: the mode), ``handback`` (MISSION_SET_CURRENT to
@@ -42,13 +36,13 @@ def do_action(kind: str, arg: str, t: int, *, link: MavlinkLink, output: Output 
     try:
         if kind == "set_mode":
             log.info("requesting mode %s", arg)
-            set_mode_nowait(link, arg)
+            link.request_mode(arg)
         elif kind == "handback":
             seq = next_mission_seq()
             if seq is not None:
                 link.mav.mission_set_current_send(link.target_system, link.target_component, seq)
             log.info("hand back: MISSION_SET_CURRENT %s, mode AUTO", seq)
-            set_mode_nowait(link, "AUTO")
+            link.request_mode("AUTO")
             statustext(f"hand back to AUTO at mission item {seq}", "handback", t, force=True)
         elif kind == "release":
             if output_mode == "rc_override" and output is not None:

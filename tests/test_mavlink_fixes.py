@@ -80,6 +80,8 @@ class FakeLink:
         self.params = {"MAV_GCS_SYSID": 255, "RC_OVERRIDE_TIME": 3, "PILOT_STEER_TYPE": 1, "WP_SPEED": 2.0,
                        **(params or {})}
 
+    request_mode = MavlinkLink.request_mode  # the real one: it only needs mav and the target ids
+
     def clock(self) -> int:
         return self.t
 

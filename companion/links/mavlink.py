@@ -405,6 +405,12 @@ class MavlinkLink:
             return False
         return self._wait_heartbeat_state(lambda hb: hb.custom_mode == num, timeout_s)
 
+    def request_mode(self, mode: str | int) -> None:
+        """MAV_CMD_DO_SET_MODE without waiting for the ack (a real-time loop never blocks); HEARTBEAT confirms it."""
+        num = ROVER_MODES[mode.upper()] if isinstance(mode, str) else int(mode)
+        self.mav.command_long_send(self.target_system, self.target_component, mav.MAV_CMD_DO_SET_MODE, 0,
+                                   mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, num, 0, 0, 0, 0, 0)
+
     def arm(self, arm: bool = True, force: bool = False, timeout_s: float = 3.0) -> bool:
         """MAV_CMD_COMPONENT_ARM_DISARM; True once HEARTBEAT shows the state."""
         res = self.command(mav.MAV_CMD_COMPONENT_ARM_DISARM, 1.0 if arm else 0.0, 21196.0 if force else 0.0)

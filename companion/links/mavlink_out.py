@@ -240,9 +240,7 @@ class GuidedVelocityOutput(Output):
         if hold and not self.hold_requested:
             self.hold_requested = True
             self.holds += 1
-            self.link.mav.command_long_send(self.link.target_system, self.link.target_component,
-                                            mav.MAV_CMD_DO_SET_MODE, 0, mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
-                                            4, 0, 0, 0, 0, 0)
+            self.link.request_mode("HOLD")
 
 
 class AttitudeTargetOutput(Output):
