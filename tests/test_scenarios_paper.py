@@ -24,6 +24,10 @@ def _has_expectations(name: str) -> bool:
 
 
 SCENARIOS = [n for n in list_scenarios() if _has_expectations(n)]
+# shorter runs where the scenario's point is reached earlier (test time, DESIGN §9); the full runs are the tools'
+TEST_DURATION_S = {
+    "fig12_star": 360.0,  # first USV lap: 6 encounters incl. the hard D crossing at ~310-340 s; 600 s in tools/table2.py
+}
 
 
 def test_every_paper_figure_has_a_scenario_with_expectations():
@@ -43,7 +47,7 @@ def _describe(m) -> str:
 @pytest.mark.parametrize("name", SCENARIOS)
 def test_paper_scenario_behaviour(name):
     sc = load_scenario(name)
-    log = run_lockstep(sc, "tvo")
+    log = run_lockstep(sc, "tvo", duration_s=TEST_DURATION_S.get(name))
     m = evaluate(log, sc.method_config())
     ex = sc.expect
     what = f"{name}: {len(m.encounters)} encounters\n{_describe(m)}"

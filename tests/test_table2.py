@@ -1,8 +1,8 @@
 """Table 2 (Fig 12, the star scenario) at reduced scale, through tools/table2.py.
 
 The full run (100 encounters per method, all three methods) takes minutes and is a tool, not a test:
-``python tools/table2.py`` (numbers in the commit log / report). Here: the proposed method over >= 20
-encounters must have no collision (the paper: 0 in 100) and meet the scenario's [expect] block, and the
+``python tools/table2.py`` (numbers in the commit log / report). Here: the proposed method over >= 10
+encounters (two 600 s runs, ~1 min) must have no collision (the paper: 0 in 100) and meet the scenario's [expect] block, and the
 tool must produce the paper-style table for all three methods on the same seeds.
 """
 
@@ -22,11 +22,11 @@ _spec.loader.exec_module(table2_tool)
 
 
 @pytest.mark.slow
-def test_tvo_has_no_collision_over_20_star_encounters():
+def test_tvo_has_no_collision_over_10_star_encounters():
     sc = load_scenario(table2_tool.SCENARIO)
-    res = table2_tool.run_table2(20, seed=sc.seed, methods=("tvo",))
+    res = table2_tool.run_table2(10, seed=sc.seed, methods=("tvo",))  # 2 runs; the full table is the tool
     tvo = res["tvo"]
-    assert tvo["n_encounters"] >= 20
+    assert tvo["n_encounters"] >= 10
     assert tvo["collisions"] == 0, tvo["encounters"]
     assert tvo["success_pct"] == 100.0
     runs = res["meta"]["runs_per_method"]
