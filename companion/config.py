@@ -168,6 +168,13 @@ class SPAEConfig:
     k_dt_s: float = _p("s", 0.0, lo_open=True)  # the period k_u, k_psi were tuned for
     mass_scale: float = _p("-", 0.0, lo_open=True, default=1.0)  # m_hat = scale * profile m_u
     inertia_scale: float = _p("-", 0.0, lo_open=True, default=1.0)  # I_hat = scale * profile I_z
+    # Noise handling (ours; core/spae.py, core/control.py). ref_psi_tc_s: linear zone of the heading
+    # reference shaper (inside the rate/acceleration limits, small errors are closed critically damped with
+    # double pole 2/ref_psi_tc_s instead of bang-bang at the acceleration limit; 0 = time-optimal only).
+    # accel_tc_s: first-order low-pass time constant on ψ̈_c (Eq 27) and on the feedback u̇, ψ̈ (Eqs 30-31);
+    # 0 = none.
+    ref_psi_tc_s: float = _p("s", 0.0, default=0.0)
+    accel_tc_s: float = _p("s", 0.0, default=0.0)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -176,6 +183,7 @@ class ControlConfig:
 
     dt_s: float = _p("s", 0.0, 1.0, lo_open=True)  # control period (default 0.01 s)
     avoidance_rate_hz: float = _p("Hz", 0.0, lo_open=True)
+    cmd_slew_per_s: float = _p("1/s", 0.0, default=0.0)  # max |d cmd/dt| per thruster (ours; 0 = no limit)
 
 
 @dataclass(frozen=True, kw_only=True)

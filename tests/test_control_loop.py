@@ -171,3 +171,21 @@ def test_paper_route_through_positions_converges_on_perfect_sensors():
             errs.append((abs(boat.u - 0.5), abs(boat.psi - 0.3)))
     e = np.max(errs, axis=0)
     assert e[0] < 0.01 and e[1] < 0.005
+
+
+def test_slew_limit_by_hand_and_in_the_controller():
+    from companion.core.control import slew_limit
+
+    assert slew_limit(1.0, -1.0, (0.0, 0.0), 0.02) == (0.02, -0.02, True)
+    assert slew_limit(0.01, 0.5, (0.0, 0.5), 0.02) == (0.01, 0.5, False)
+    method = load_method("paper")
+    slew = method.control.cmd_slew_per_s
+    assert slew > 0.0
+    ctl = Controller(method, load_boat("paper_usv"))
+    prev = None
+    for i in range(200):  # a 90 deg heading demand from rest asks for a big step in both commands
+        out = ctl.step(i * DT_US, _own(i * DT_US), 0.5, math.pi / 2)
+        cmd = (out.command.left, out.command.right)
+        if prev is not None:
+            assert max(abs(cmd[0] - prev[0]), abs(cmd[1] - prev[1])) <= slew * DT_US / 1e6 + 1e-12
+        prev = cmd

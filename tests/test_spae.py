@@ -3,6 +3,7 @@
 import math
 from dataclasses import replace
 
+import numpy as np
 import pytest
 
 from companion.config import load_boat, load_method
@@ -144,3 +145,31 @@ def test_shaped_step_keeps_psi_c_ddot_small_where_raw_step_does_not():
         peak_shaped = max(peak_shaped, abs(shp.update([p], 0.01)[2][0]))
     assert 100.0 < peak_raw < 200.0
     assert peak_shaped < 2.0 * LIM.max_yaw_acc_rps2
+
+
+def _shape_tc(step, tc, seconds, dt=0.01):
+    sh = RefShaper(LIM, psi_tc_s=tc)
+    sh.reset(0.0, 0.0)
+    psi = [0.0] + [sh.step(0.0, step, dt)[1] for _ in range(round(seconds / dt))]
+    rate = np.diff(psi) / dt
+    return np.array(psi), rate, np.diff(rate) / dt
+
+
+def test_shaper_linear_zone_closes_small_errors_gently_and_big_ones_within_the_limits():
+    tc, dt = 2.0, 0.01
+    # a 1 deg jitter (LOS on a noisy GNSS fix): time-optimal answers with the full max_yaw_acc ...
+    h = math.radians(1.0)
+    _, _, acc0 = _shape_tc(h, 0.0, 10.0)
+    assert np.max(np.abs(acc0)) >= LIM.max_yaw_acc_rps2 * (1 - 1e-6)
+    # ... the linear zone with at most h * 4/tc^2 (first tick), no overshoot, settled to 1 % within 5 tc
+    psi, rate, acc = _shape_tc(h, tc, 30.0)
+    assert np.max(np.abs(acc)) <= h * 4.0 / tc**2 * (1 + 1e-6)
+    assert np.max(psi) <= h * (1 + 1e-9)
+    assert abs(psi[round(5 * tc / dt)] - h) < 0.01 * h
+    # a 90 deg turn: rate and acceleration limits hold, no overshoot, arrives within 1 % by 20 s
+    big = math.pi / 2
+    psi, rate, acc = _shape_tc(big, tc, 40.0)
+    assert np.max(np.abs(rate)) <= LIM.max_yaw_rate_rps + 1e-9
+    assert np.max(np.abs(acc)) <= LIM.max_yaw_acc_rps2 + 1e-6
+    assert np.max(psi) <= big + 1e-9
+    assert abs(psi[round(20.0 / dt)] - big) < 0.01 * big

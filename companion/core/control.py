@@ -17,6 +17,23 @@ its ẍ noise (~4 m/s²) drives the estimates into saturation. Position/velocity
 are moved on by their measured vn, ve, r (``predict_held``) because a held staircase *biases* x3.
 The period is taken from consecutive ``t_us``; the first tick uses ``ControlConfig.dt_s`` and starts every
 filter at the boat's present state. u is over ground as measured: d̂ absorbs a current.
+
+Noise (ours, not in the paper; measured in tests/test_control_noise.py): through the SITL sensor model the
+thrusters chattered. Three causes, three remedies, all in config:
+- LOS guidance on noisy GNSS position jitters ψ_c by ~1° per fix; the time-optimal shaper answered each
+  jitter with ±max_yaw_acc bang-bang, fed forward as Î_z·ψ̈_c — the largest term. ``SPAEConfig.ref_psi_tc_s``
+  gives the shaper a linear zone (small errors closed critically damped; big turns still rate/acc limited).
+- x3 of the ψ_c channel chatters tick to tick (explicit Euler on the fractional powers) and u̇, ψ̈
+  differentiate GNSS / gyro steps: ``SPAEConfig.accel_tc_s`` low-passes ψ̈_c and the feedback u̇, ψ̈ (first
+  order). It cannot remove d̂'s response to velocity noise (d̂ integrates u̇, and a low-pass keeps the
+  integral of a pulse): that is set by k_u, k_ψ (Table 1).
+- ``ControlConfig.cmd_slew_per_s`` bounds |Δcmd| per tick (what is left at 25-50 Hz: attitude noise through
+  6e_ψ/t_ψ² and 4ė_ψ/t_ψ). ``command_chatter`` and ``tracking_rms`` are the metrics.
+Measured on sea_head_on_ship / fig08_head_on (thrust-command total variation 1.6 / 9.2 per s before, 0.42 /
+1.4 after). Tried and not kept: ε_v = 0.3-1.0, ε_r = 0.2-0.5 (≤ 5 % less chatter, speed RMS up 10-60 %);
+a low-pass on the Eq 30-31 residual (≤ 9 %); x1 of the ψ, r, vn, ve channels as feedback states (more chatter:
+x1 chatters at the tick too); sub-stepping the differentiator at 2.5 ms (removes x3 chatter, heading RMS
+doubled on fig08); freezing d̂ while slew-limited (fig08 speed RMS 0.011 -> 0.048 m/s).
 """
 
 from __future__ import annotations
@@ -52,6 +69,7 @@ class ControlOutput:
     d_u_hat: float = 0.0  # N, estimate after this tick (serves the next)
     d_psi_hat: float = 0.0  # N m
     allocation: Allocation | None = None
+    slew_limited: bool = False  # a command was held back by ControlConfig.cmd_slew_per_s
 
 
 class Controller:
@@ -62,7 +80,7 @@ class Controller:
         self.boat = boat
         dc = method.differentiator
         self.dt_nominal = method.control.dt_s
-        self.shaper = RefShaper(boat.limits)
+        self.shaper = RefShaper(boat.limits, method.spae.ref_psi_tc_s)
         # one vectorised differentiator, channels [ψ_c, u_c | ψ, x, y | vn, ve, r]: shaped references,
         # measurements, and measured rates (one differentiation to ẍ, ÿ, ṙ; DifferentiatorConfig.accel_from_rates)
         eps = [dc.eps_psi_c, dc.eps_u_c, dc.eps_psi, dc.eps_x, dc.eps_y, dc.eps_v, dc.eps_v, dc.eps_r]
@@ -80,6 +98,10 @@ class Controller:
         self._pos_t = 0  # µs, sample time of the latched position (tick time when unstamped)
         self._att_t = 0
         self.predict_held = method.differentiator.predict_held
+        self.accel_tc_s = method.spae.accel_tc_s
+        self._psi_c_ddot_f = self._u_dot_f = self._psi_ddot_f = 0.0
+        self.slew_per_s = method.control.cmd_slew_per_s  # 1/s, 0 = none
+        self._cmd: tuple[float, float] | None = None  # last (left, right) sent
         self.ticks = 0
 
     def reset(self) -> None:
@@ -156,9 +178,13 @@ class Controller:
         r_ok = math.isfinite(r_meas)
         r_in = r_meas if r_ok else 0.0
         d1, d2 = self.diff.update_rates([psi_s, u_s, psi_h, x_h, y_h, vn, ve, r_in], dt)
+        r = r_meas if r_ok else d1[2]
         psi_c_dot, u_c_dot = d1[0], d1[1]
         psi_c_ddot = d2[0]
-        r = r_meas if r_ok else d1[2]
+        if self.accel_tc_s > 0.0:  # first-order low-pass on the reference acceleration (ours)
+            a = dt / (self.accel_tc_s + dt)
+            self._psi_c_ddot_f += a * (psi_c_ddot - self._psi_c_ddot_f)
+            psi_c_ddot = self._psi_c_ddot_f
         if self.accel_from_rates:
             xdd, ydd = d1[5], d1[6]
             psi_ddot = d1[7] if r_ok else d2[2]
@@ -166,6 +192,10 @@ class Controller:
             xdd, ydd = d2[3], d2[4]
             psi_ddot = d2[2]
         u_dot = c * xdd + s * ydd + r * (-s * vn + c * ve)
+        if self.accel_tc_s > 0.0:  # ... and on the feedback accelerations (ours)
+            self._u_dot_f += a * (u_dot - self._u_dot_f)
+            self._psi_ddot_f += a * (psi_ddot - self._psi_ddot_f)
+            u_dot, psi_ddot = self._u_dot_f, self._psi_ddot_f
 
         e_u = u - u_s
         e_psi = _wrap(psi - psi_s)
@@ -173,13 +203,20 @@ class Controller:
         self.spae.set_dt(dt)
         tau_surge, tau_yaw = self.spae.command(e_u, u_c_dot, e_psi, e_psi_dot, psi_c_ddot)
         alloc = allocate(tau_surge, tau_yaw, self.boat.thrusters)
-        # Eqs 30-31 after the command; frozen on the axis the allocation could not deliver
+        left, right = alloc.left, alloc.right
+        slewed = False
+        if self.slew_per_s > 0.0 and self._cmd is not None:
+            left, right, slewed = slew_limit(left, right, self._cmd, self.slew_per_s * dt)
+        self._cmd = (left, right)
+        # Eqs 30-31 after the command; frozen on the axis the allocation could not deliver. Not frozen while
+        # the slew limit holds a command back: that lasts a few ticks and its mean is delivered (freezing there
+        # was measured to cost speed tracking: fig08_head_on RMS e_u 0.011 -> 0.048 m/s)
         self.spae.update_estimates(
             u_dot, psi_ddot, alloc.saturated, surge_saturated=alloc.surge_limited, yaw_saturated=alloc.yaw_limited
         )
         self.ticks += 1
         out = ControlOutput(
-            command=ThrusterCommand(t_us, alloc.left, alloc.right, alloc.saturated),
+            command=ThrusterCommand(t_us, left, right, alloc.saturated),
             tau_surge=tau_surge,
             tau_yaw=tau_yaw,
             saturated=alloc.saturated,
@@ -194,6 +231,7 @@ class Controller:
             d_u_hat=self.spae.d_u_hat,
             d_psi_hat=self.spae.d_psi_hat,
             allocation=alloc,
+            slew_limited=slewed,
         )
         self.last_output = out
         return out
@@ -203,4 +241,45 @@ class Controller:
         return ControlOutput(ThrusterCommand.neutral(t_us), 0.0, 0.0, False, nan, nan)
 
 
-__all__ = ["Controller", "ControlOutput"]
+def slew_limit(left: float, right: float, prev: tuple[float, float], d_max: float) -> tuple[float, float, bool]:
+    """Move each command at most d_max from its previous value; returns (left, right, limited)."""
+    pl, pr = prev
+    nl = min(max(left, pl - d_max), pl + d_max)
+    nr = min(max(right, pr - d_max), pr + d_max)
+    return nl, nr, (nl != left or nr != right)
+
+
+def command_chatter(t_s, cmd) -> dict:
+    """Chatter of thruster commands sampled every tick: t_s (n,) seconds, cmd (n, 2) [left, right] in [-1, 1].
+
+    - ``tv_per_s``: total variation per second, Σ|Δcmd| / duration, mean of the two thrusters (1/s). A
+      command swinging between −1 and +1 once a second scores 4.
+    - ``reversal_frac``: fraction of ticks at which a thruster's command changes sign (strictly: from > 0
+      to < 0 or back), mean of the two thrusters — each one is a propeller reversal.
+    - ``slope_reversal_frac``: fraction of ticks at which the direction of change of a command reverses
+      (Δ[i]·Δ[i−1] < 0), mean of the two: tick-level jitter.
+    """
+    import numpy as np
+
+    t = np.asarray(t_s, dtype=float)
+    c = np.asarray(cmd, dtype=float).reshape(-1, 2)
+    dur = float(t[-1] - t[0])
+    d = np.diff(c, axis=0)
+    return {
+        "tv_per_s": float(np.abs(d).sum(axis=0).mean() / dur),
+        "reversal_frac": float((c[1:] * c[:-1] < 0.0).mean()),
+        "slope_reversal_frac": float((d[1:] * d[:-1] < 0.0).mean()),
+    }
+
+
+def tracking_rms(e_psi, e_u) -> tuple[float, float]:
+    """RMS heading error (rad, wrapped to (−π, π]) and RMS speed error (m/s) over the given samples."""
+    import numpy as np
+
+    ep = np.asarray(e_psi, dtype=float)
+    ep = math.pi - np.mod(math.pi - ep, 2.0 * math.pi)
+    eu = np.asarray(e_u, dtype=float)
+    return float(np.sqrt(np.mean(ep * ep))), float(np.sqrt(np.mean(eu * eu)))
+
+
+__all__ = ["Controller", "ControlOutput", "command_chatter", "slew_limit", "tracking_rms"]

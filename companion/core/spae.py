@@ -120,18 +120,28 @@ class SPAE:
             self.d_psi_hat = yaw_estimate(self.d_psi_hat, self.k_psi, self.i_z_hat, self.psi_ddot_p, psi_ddot_meas)
 
 
-def _limit_step(pos: float, vel: float, target: float, v_max: float, a_max: float, dt: float):
+def _limit_step(pos: float, vel: float, target: float, v_max: float, a_max: float, dt: float, t_lin: float = 0.0):
     """One tick of a rate- and acceleration-limited approach of pos to target without overshoot.
 
     Brakes on the discrete stopping distance: the largest speed from which decelerating at a_max per
     tick still stops within the remaining error is (sqrt(a²dt² + 8a|e|) − a·dt)/2.
+
+    With t_lin > 0 (linear zone, ours): the wanted speed is also capped at |e|/t_lin and the speed
+    approaches it with time constant t_lin/4 (acceleration still ≤ a_max), so small errors are closed
+    critically damped (double pole at −2/t_lin) instead of bang-bang at ±a_max: a step h then asks at
+    most h·(4/t_lin²) of acceleration. Braking on the stopping distance stays time-optimal.
     """
     e = target - pos
     ae = abs(e)
     v_stop = 0.5 * (math.sqrt(a_max * a_max * dt * dt + 8.0 * a_max * ae) - a_max * dt)
-    v_des = math.copysign(min(v_max, v_stop), e)
     dv = a_max * dt
-    vel = min(max(v_des, vel - dv), vel + dv)
+    if t_lin > 0.0 and abs(vel) <= v_stop:
+        v_des = math.copysign(min(v_max, v_stop, ae / t_lin), e)
+        step = (v_des - vel) * min(1.0, 4.0 * dt / t_lin)
+        vel += min(max(step, -dv), dv)
+    else:
+        v_des = math.copysign(min(v_max, v_stop), e)
+        vel = min(max(v_des, vel - dv), vel + dv)
     if abs(vel * dt) >= ae and abs(vel) <= dv:  # arrives this tick at a speed it can drop at once
         return target, 0.0
     return pos + vel * dt, vel
@@ -140,8 +150,9 @@ def _limit_step(pos: float, vel: float, target: float, v_max: float, a_max: floa
 class RefShaper:
     """Rate/acceleration limits on ψ_c (shortest way round) and a rate limit on u_c, to the boat's limits."""
 
-    def __init__(self, limits: LimitsConfig):
+    def __init__(self, limits: LimitsConfig, psi_tc_s: float = 0.0):
         self.limits = limits
+        self.psi_tc_s = float(psi_tc_s)  # heading linear zone (SPAEConfig.ref_psi_tc_s; 0 = time-optimal only)
         self.psi = 0.0  # shaped heading reference, wrapped
         self.psi_rate = 0.0  # its rate, rad/s
         self.u = 0.0  # shaped surge reference, m/s
@@ -165,6 +176,7 @@ class RefShaper:
         self.u = min(max(u_t, self.u - du), self.u + du)
         # work on the shortest-way error so the target never jumps by 2π
         target = self.psi + _wrap(psi_c - self.psi)
-        pos, self.psi_rate = _limit_step(self.psi, self.psi_rate, target, lim.max_yaw_rate_rps, lim.max_yaw_acc_rps2, dt)
+        pos, self.psi_rate = _limit_step(self.psi, self.psi_rate, target, lim.max_yaw_rate_rps, lim.max_yaw_acc_rps2, dt,
+                                         self.psi_tc_s)
         self.psi = _wrap(pos)
         return self.u, self.psi
