@@ -27,6 +27,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from . import kernels
+
 __all__ = ["Reachable", "Selection", "select_velocity", "time_to_collision", "EPS"]
 
 EPS = 1e-7  # m/s: candidates on an obstacle boundary are pushed this far outside it
@@ -288,11 +290,43 @@ def _ring(region: _Region, v_d):
     return np.stack([r * np.cos(ang), r * np.sin(ang)], axis=-1).reshape(-1, 2)
 
 
+_RING_Y = {}
+_RING_SPEEDS = np.array(RING_SPEEDS)
+
+
+def ring_offsets(sector_half_width: float) -> np.ndarray:
+    """The fallback ring's course offsets from the heading, exactly as ``_ring`` builds them (cached)."""
+    y = _RING_Y.get(sector_half_width)
+    if y is None:
+        s = float(sector_half_width)
+        if s >= math.pi:
+            y = np.arange(0.0, 2.0 * math.pi, RING_STEP)
+        else:
+            k = max(2, int(math.ceil(2.0 * s / RING_STEP)) + 1)
+            y = np.linspace(-s, s, k)
+        y = _RING_Y[sector_half_width] = np.ascontiguousarray(y, dtype=float)
+    return y
+
+
+def _select_compiled(v_d, obstacles, reachable: Reachable) -> Selection:
+    """select_velocity without a candidate filter, in one compiled kernel (kernels.select_kernel): same answers."""
+    f64 = kernels.f64
+    n = obstacles.n
+    v_r, active, boxed, n_cand, ttc = kernels.select_kernel(
+        f64(v_d), f64(obstacles.vertices), f64(obstacles.normals), f64(obstacles.offsets),
+        f64(obstacles.p_rel, (n, 2)), f64(obstacles.v_o, (n, 2)), f64(obstacles.radius_sum, (n,)),
+        float(reachable.u_max), float(reachable.heading), float(reachable.sector_half_width),
+        ring_offsets(reachable.sector_half_width), _RING_SPEEDS)
+    return Selection(v_r=v_r, active=active, boxed_in=bool(boxed), candidates=int(n_cand), ttc=float(ttc))
+
+
 def select_velocity(
     v_d, obstacles, reachable: Reachable, candidate_filter: Callable[[np.ndarray], np.ndarray] | None = None
 ) -> Selection:
     """Eq 15: the free, reachable velocity nearest to v_d (v_d itself when it is free and reachable)."""
     v_d = np.asarray(v_d, dtype=float).reshape(2)
+    if candidate_filter is None and kernels.ENABLED:
+        return _select_compiled(v_d, obstacles, reachable)
     region = _Region(reachable)
     n_all = obstacles.n
     # prune: the max half-plane distance of the origin is a lower bound on its distance to the polygon

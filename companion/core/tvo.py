@@ -31,8 +31,9 @@ import numpy as np
 
 from companion.config import MethodConfig, TVOConfig
 
-from .risk import Risk, assess, d1_d2
-from .selection import Reachable, Selection, select_velocity
+from . import kernels
+from .risk import Risk, assess, d1_d2, risk_params
+from .selection import _RING_SPEEDS, Reachable, Selection, ring_offsets, select_velocity
 
 __all__ = [
     "Obstacles",
@@ -311,6 +312,26 @@ def half_planes(poly):
     return _as_xy(normals), offsets
 
 
+_PARAMS: dict = {}
+
+
+def tvo_params(cfg: TVOConfig) -> np.ndarray:
+    """The kernels' TVO parameter vector of ``cfg`` (kernels.P_* slots), cached per config object."""
+    hit = _PARAMS.get(id(cfg))
+    if hit is None or hit[0] is not cfg:
+        k = kernels
+        prm = np.zeros(17)
+        for slot, value in ((k.P_KAPPA, cfg.kappa_s), (k.P_K1, cfg.k1), (k.P_LAMBDA1, cfg.lambda1),
+                            (k.P_RHO1, cfg.rho1), (k.P_INCLUDE, float(bool(cfg.include_reported_speed))),
+                            (k.P_LAMBDA2, cfg.lambda2), (k.P_K2, cfg.k2), (k.P_B, cfg.b), (k.P_C, cfg.c_mps),
+                            (k.P_STEPS, _arc_steps(cfg)), (k.P_MARGIN, cfg.margin_m), (k.P_SECTOR, cfg.sector),
+                            (k.P_CAP_SEGMENTS, CAP_SEGMENTS), (k.P_CAP_FACTOR, CAP_FACTOR), (k.P_TINY, _TINY_RANGE),
+                            (k.P_REL_EDGE, _REL_EDGE), (k.P_EDGE_EPS, _EDGE_EPS)):
+            prm[slot] = value
+        hit = _PARAMS[id(cfg)] = (cfg, prm)
+    return hit[1]
+
+
 def expanded_obstacles(
     p_rel, v_o, radius_sum, mu_comp, chi, v_rel_norm, cfg: TVOConfig, u_max, expand=True
 ) -> Obstacles:
@@ -320,9 +341,21 @@ def expanded_obstacles(
     v_o = np.asarray(v_o, dtype=float).reshape(n, 2)
     radius_sum = np.asarray(radius_sum, dtype=float)
     radius_sum = radius_sum.reshape(n) if radius_sum.size == n else np.full(n, float(radius_sum))
+    kappa = float(cfg.kappa_s)
+    if kernels.ENABLED:  # the same construction fused per target (kernels.obstacles_kernel)
+        f64 = kernels.f64
+        if expand:
+            mu, chi, vrn = f64(mu_comp, (n,)), f64(chi, (n,)), f64(v_rel_norm, (n,))
+        else:
+            mu = chi = vrn = np.zeros(n)
+        p_rel, v_o, radius_sum = f64(p_rel), f64(v_o), f64(radius_sum)
+        verts, normals, offsets, tvo, vb, vb_mag, dphi = kernels.obstacles_kernel(
+            p_rel, v_o, radius_sum, mu, chi, vrn, tvo_params(cfg), float(u_max), bool(expand))
+        return Obstacles(vertices=verts, counts=np.full(n, verts.shape[1], dtype=np.int64), normals=normals,
+                         offsets=offsets, tvo=tvo, vb=vb, vb_mag=vb_mag, delta_phi=dphi, p_rel=p_rel, v_o=v_o,
+                         radius_sum=radius_sum.copy(), kappa=kappa)
     vox, voy = v_o[:, 0], v_o[:, 1]
     speed = np.hypot(vox, voy)
-    kappa = float(cfg.kappa_s)
     if expand:
         mu = np.asarray(mu_comp, dtype=float).reshape(n)
         lo, hi = velocity_range(speed, mu, cfg)
@@ -377,6 +410,10 @@ def avoid(
     """
     if mode not in MODES:
         raise ValueError(f"avoid: mode {mode!r} is not one of {', '.join(MODES)}")
+    if candidate_filter is None and kernels.ENABLED:
+        res = _avoid_compiled(own_p, own_v, own_psi, r_own, tgt, v_d, method_cfg, u_max, mode)
+        if res is not None:
+            return res
     own_p = np.asarray(own_p, dtype=float).reshape(2)
     own_v = np.asarray(own_v, dtype=float).reshape(2)
     v_d = np.asarray(v_d, dtype=float).reshape(2)
@@ -403,3 +440,31 @@ def avoid(
     reachable = Reachable(u_max=u_max, heading=own_psi, sector_half_width=tcfg.sector)
     sel = select_velocity(v_d, obstacles, reachable, candidate_filter)
     return AvoidanceResult(v_r=sel.v_r, selection=sel, risk=risk, obstacles=obstacles)
+
+
+def _avoid_compiled(own_p, own_v, own_psi, r_own, tgt, v_d, method_cfg: MethodConfig, u_max, mode):
+    """avoid() without a candidate filter in one compiled call (kernels.avoid_kernel); None on bad input.
+
+    The numpy path then reports the bad input with its error message.
+    """
+    f64 = kernels.f64
+    own_psi, r_own, u_max = float(own_psi), float(r_own), float(u_max)
+    if u_max < 0.0 or r_own < 0.0:
+        return None
+    tp = f64(tgt.p).reshape(-1, 2)
+    n = tp.shape[0]
+    tv, tr = f64(tgt.v, (n, 2)), f64(tgt.radius, (n,))
+    tcfg = method_cfg.tvo
+    (finite, p_rel, radius_sum, risk, verts, normals, offsets, tvo_, vb, vb_mag, dphi, v_r, active, boxed, n_cand,
+     ttc) = kernels.avoid_kernel(f64(own_p, (2,)), f64(own_v, (2,)), f64(v_d, (2,)), own_psi, r_own, u_max, tp, tv,
+                                 tr, risk_params(method_cfg.risk), tvo_params(tcfg), mode == "tvo",
+                                 ring_offsets(tcfg.sector), _RING_SPEEDS)
+    if not finite:
+        return None
+    risk = Risk(chi=risk[0], dcpa=risk[1], tcpa=risk[2], mu_dcpa=risk[3], mu_tcpa=risk[4], t1=risk[5], t2=risk[6],
+                mu_comp=risk[7], v_rel_norm=risk[8])
+    obstacles = Obstacles(vertices=verts, counts=np.full(n, verts.shape[1], dtype=np.int64), normals=normals,
+                          offsets=offsets, tvo=tvo_, vb=vb, vb_mag=vb_mag, delta_phi=dphi, p_rel=p_rel, v_o=tv,
+                          radius_sum=radius_sum, kappa=float(tcfg.kappa_s))
+    sel = Selection(v_r=v_r, active=active, boxed_in=bool(boxed), candidates=int(n_cand), ttc=float(ttc))
+    return AvoidanceResult(v_r=v_r, selection=sel, risk=risk, obstacles=obstacles)
