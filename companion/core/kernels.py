@@ -47,7 +47,7 @@ TWO_PI = 2.0 * math.pi
 # ---------------------------------------------------------------------------------------------- risk
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _wrap(a):
     """geometry.wrap_angle for one float: np.mod(a + π, 2π) (numpy's floor-mod), (0, 2π], minus π."""
     x = a + math.pi
@@ -284,7 +284,7 @@ TTC_NEVER = 1e9
 DISC_SLACK = 1e-9
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _contains(x, y, u, full, half_or_less, dlx, dly, drx, dry):
     """selection._Region.contains for one velocity (REACH_TOL on every boundary)."""
     sq = x * x + y * y
@@ -372,7 +372,7 @@ def _sorted_rows(c, m, vdx, vdy, limit, u, full, half, dlx, dly, drx, dry):
     return out
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _ttc_one(vx, vy, px, py, ox, oy, rr):
     """selection.time_to_collision for one velocity and one target: first t ≥ 0 with |p − (v − v_o) t| = R."""
     wx = vx - ox
@@ -454,20 +454,13 @@ def _done(vx, vy, vd, normals, offsets, kept, p_rel, v_o, radius, u, ttc, have_t
 
 
 @njit(cache=True)
-def select_kernel(vd, vertices, normals, offsets, p_rel, v_o, radius, u, heading, s, ring_y, ring_speeds):
-    """Eq 15 (selection.select_velocity without a candidate filter): nearest free reachable velocity to v_d.
+def _relevant(normals, offsets, u):
+    """Prune obstacles out of reach, keep the half-planes whose line comes within the disc (selection._FreeTest).
 
-    ``ring_y``: the fallback ring's course offsets from the heading, ``ring_speeds``: its speeds / u_max (the
-    ring at |v_d| is added here). Returns (v_r, active, boxed_in, candidates, ttc), the Selection fields.
+    Returns kept obstacles, CSR starts over the obstacles with relevant half-planes, each half-plane's
+    (obstacle, edge), normal and offset, and ``covered`` (some kept obstacle contains the whole disc).
     """
     n_all, k_v = offsets.shape
-    vdx, vdy = vd[0], vd[1]
-    full = s >= math.pi
-    half = s <= 0.5 * math.pi
-    dlx, dly = math.cos(heading - s), math.sin(heading - s)
-    drx, dry = math.cos(heading + s), math.sin(heading + s)
-    radius_ft = u + REACH_TOL
-    # prune obstacles out of reach; relevant half-planes (line within the disc) of the rest, CSR by obstacle
     kept = np.empty(n_all, dtype=np.int64)
     nk = 0
     for o in range(n_all):
@@ -477,44 +470,39 @@ def select_kernel(vd, vertices, normals, offsets, p_rel, v_o, radius, u, heading
         if mn >= -(u + REACH_TOL):
             kept[nk] = o
             nk += 1
-    kept = kept[:nk]
     starts = np.zeros(nk + 1, dtype=np.int64)
-    hp_o = np.empty(nk * k_v, dtype=np.int64)
-    hp_k = np.empty(nk * k_v, dtype=np.int64)
+    hp = np.empty((nk * k_v, 2), dtype=np.int64)
     nrm = np.empty((nk * k_v, 2))
     off = np.empty(nk * k_v)
     nh = 0
+    ns = 0
     covered = False
+    lim = u + REACH_TOL + DISC_SLACK
     for q in range(nk):
         o = kept[q]
+        h0 = nh
         for h in range(k_v):
-            if offsets[o, h] <= radius_ft + DISC_SLACK:
-                hp_o[nh] = o
-                hp_k[nh] = h
+            if offsets[o, h] <= lim:
+                hp[nh, 0] = o
+                hp[nh, 1] = h
                 nrm[nh, 0] = normals[o, h, 0]
                 nrm[nh, 1] = normals[o, h, 1]
                 off[nh] = offsets[o, h]
                 nh += 1
-        starts[q + 1] = nh
-        if starts[q + 1] == starts[q]:
+        if nh == h0:
             covered = True
-    # drop obstacles without relevant half-planes from the CSR (they only matter through `covered`)
-    ns = 0
-    for q in range(nk):
-        if starts[q + 1] > starts[q]:
-            starts[ns] = starts[q]
+        else:
+            starts[ns] = h0
             ns += 1
     starts[ns] = nh
-    starts = starts[: ns + 1]
-    last = np.full(1, -1, dtype=np.int64)
-    n_cand = 1
+    return kept[:nk].copy(), starts[: ns + 1].copy(), hp[:nh].copy(), nrm[:nh].copy(), off[:nh].copy(), covered
 
-    if _contains(vdx, vdy, u, full, half, dlx, dly, drx, dry) and (
-            not covered and _is_free(vdx, vdy, nrm, off, starts, last)):
-        v_r, active, ttc = _done(vdx, vdy, vd, normals, offsets, kept, p_rel, v_o, radius, u, 0.0, False)
-        return v_r, active, False, n_cand, ttc
 
-    # cheap exact candidates: edge segments of the relevant half-planes that come within the disc
+@njit(cache=True)
+def _segments(vertices, hp, nrm, u):
+    """The relevant half-planes' edges a + t e (t ∈ [0, 1]) that come within the disc: a, e, normals, |e|²."""
+    nh = hp.shape[0]
+    k_v = vertices.shape[1]
     a = np.empty((nh, 2))
     e = np.empty((nh, 2))
     en = np.empty((nh, 2))
@@ -522,33 +510,56 @@ def select_kernel(vd, vertices, normals, offsets, p_rel, v_o, radius, u, heading
     ne = 0
     r2 = (u + REACH_TOL) * (u + REACH_TOL)
     for h in range(nh):
-        o, kk = hp_o[h], hp_k[h]
-        k2 = kk + 1 if kk + 1 < k_v else 0
-        ax, ay = vertices[o, kk, 0], vertices[o, kk, 1]
-        ex, ey = vertices[o, k2, 0] - ax, vertices[o, k2, 1] - ay
+        o = hp[h, 0]
+        kk = hp[h, 1]
+        k2 = kk + 1
+        if k2 == k_v:
+            k2 = 0
+        ax = vertices[o, kk, 0]
+        ay = vertices[o, kk, 1]
+        ex = vertices[o, k2, 0] - ax
+        ey = vertices[o, k2, 1] - ay
         q = ex * ex + ey * ey
         t0 = min(max(-(ax * ex + ay * ey) / q, 0.0), 1.0)
-        x0, y0 = ax + t0 * ex, ay + t0 * ey
+        x0 = ax + t0 * ex
+        y0 = ay + t0 * ey
         if x0 * x0 + y0 * y0 <= r2:
-            a[ne, 0], a[ne, 1] = ax, ay
-            e[ne, 0], e[ne, 1] = ex, ey
-            en[ne, 0], en[ne, 1] = nrm[h, 0], nrm[h, 1]
+            a[ne, 0] = ax
+            a[ne, 1] = ay
+            e[ne, 0] = ex
+            e[ne, 1] = ey
+            en[ne, 0] = nrm[h, 0]
+            en[ne, 1] = nrm[h, 1]
             ee[ne] = q
             ne += 1
+    return a[:ne].copy(), e[:ne].copy(), en[:ne].copy(), ee[:ne].copy()
+
+
+@njit(cache=True)
+def _cheap_candidates(vdx, vdy, a, e, en, ee, u, heading, full, dlx, dly, drx, dry):
+    """v_d, its feet on the edges, edges ∩ top-speed circle, the reachable set's boundary points, edges ∩ sector
+    edges (selection.select_velocity's cheap candidates, in its order; NaN rows where a circle root is missing).
+
+    Returns the candidate rows and each edge's distance to v_d.
+    """
+    ne = a.shape[0]
     n_sec = 0 if full else 2
     cheap = np.empty((1 + 3 * ne + 6 + n_sec * ne, 2))
     edge_dist = np.empty(ne)
-    cheap[0, 0], cheap[0, 1] = vdx, vdy
+    cheap[0, 0] = vdx
+    cheap[0, 1] = vdy
     m = 1
     for i in range(ne):  # v_d's foot on each edge, pushed EPS outside
         ax, ay, ex, ey = a[i, 0], a[i, 1], e[i, 0], e[i, 1]
         t = min(max(((vdx - ax) * ex + (vdy - ay) * ey) / ee[i], 0.0), 1.0)
-        fx, fy = ax + t * ex, ay + t * ey
+        fx = ax + t * ex
+        fy = ay + t * ey
         edge_dist[i] = math.hypot(fx - vdx, fy - vdy)
         cheap[m, 0] = fx + EPS * en[i, 0]
         cheap[m, 1] = fy + EPS * en[i, 1]
         m += 1
-    for root in range(2):  # edges ∩ top-speed circle (all "−" roots, then all "+" roots; NaN where none)
+    for root in range(2):  # edges ∩ top-speed circle: all "−" roots, then all "+" roots
+        sign = -1.0 if root == 0 else 1.0
         for i in range(ne):
             ax, ay, ex, ey = a[i, 0], a[i, 1], e[i, 0], e[i, 1]
             qa = ex * ex + ey * ey
@@ -557,140 +568,121 @@ def select_kernel(vd, vertices, normals, offsets, p_rel, v_o, radius, u, heading
             disc = qb * qb - 4.0 * qa * qc
             ok = disc >= 0.0
             sq = math.sqrt(disc) if ok else 0.0
-            t = ((-qb - sq) if root == 0 else (-qb + sq)) / (2.0 * qa)
+            t = (-qb + sign * sq) / (2.0 * qa)
             if not (t >= 0.0 and t <= 1.0 and ok):
                 t = np.nan
             cheap[m, 0] = (ax + EPS * en[i, 0]) + t * ex
             cheap[m, 1] = (ay + EPS * en[i, 1]) + t * ey
             m += 1
-    # the reachable set's own boundary points: origin, v_d scaled to u, sector corners and projections
-    cheap[m, 0], cheap[m, 1] = 0.0, 0.0
+    cheap[m, 0] = 0.0  # the reachable set's boundary: origin, v_d scaled to u, sector corners, projections
+    cheap[m, 1] = 0.0
     m += 1
     nd = math.hypot(vdx, vdy)
     if nd > 1e-12:
         f = u / nd
-        cheap[m, 0], cheap[m, 1] = vdx * f, vdy * f
+        cheap[m, 0] = vdx * f
+        cheap[m, 1] = vdy * f
     else:
-        cheap[m, 0], cheap[m, 1] = u * math.cos(heading), u * math.sin(heading)
+        cheap[m, 0] = u * math.cos(heading)
+        cheap[m, 1] = u * math.sin(heading)
     m += 1
     if not full:
         for side in range(2):
-            dx, dy = (dlx, dly) if side == 0 else (drx, dry)
-            cheap[m, 0], cheap[m, 1] = u * dx, u * dy
+            dx = dlx if side == 0 else drx
+            dy = dly if side == 0 else dry
+            cheap[m, 0] = u * dx
+            cheap[m, 1] = u * dy
             m += 1
             p = min(max(vdx * dx + vdy * dy, 0.0), u)
-            cheap[m, 0], cheap[m, 1] = dx * p, dy * p
+            cheap[m, 0] = dx * p
+            cheap[m, 1] = dy * p
             m += 1
-        if ne:  # edges ∩ sector edges (segments origin -> u·d)
-            for i in range(ne):
-                ax, ay, ex, ey = a[i, 0], a[i, 1], e[i, 0], e[i, 1]
-                pn = math.hypot(en[i, 0], en[i, 1])
-                if not pn > 0.0:
-                    pn = 1.0
-                for side in range(2):
-                    sx, sy = (u * dlx, u * dly) if side == 0 else (u * drx, u * dry)
-                    den = ex * sy - ey * sx
-                    if not abs(den) > 1e-15:
-                        continue
-                    inv = 1.0 / den
-                    ddx, ddy = 0.0 - ax, 0.0 - ay
-                    t = (ddx * sy - ddy * sx) * inv
-                    s2 = (ddx * ey - ddy * ex) * inv
-                    if t >= 0.0 and t <= 1.0 and s2 >= 0.0 and s2 <= 1.0:
-                        cheap[m, 0] = ax + t * ex + EPS * (en[i, 0] / pn)
-                        cheap[m, 1] = ay + t * ey + EPS * (en[i, 1] / pn)
-                        m += 1
-    n_cand = m
-    srt = _sorted_rows(cheap, m, vdx, vdy, np.inf, u, full, half, dlx, dly, drx, dry)
-    kf = _first_free(srt, srt.shape[0], nrm, off, starts, covered, last)
-    have = kf >= 0
-    bx, by = (srt[kf, 0], srt[kf, 1]) if have else (0.0, 0.0)
-    d_best = math.hypot(bx - vdx, by - vdy) if have else np.inf
-
-    # pairwise edge intersections among the edges nearer than the best so far (i < j; both twins counted)
-    near = np.empty(ne, dtype=np.int64)
-    nn = 0
-    for i in range(ne):
-        if edge_dist[i] < d_best:
-            near[nn] = i
-            nn += 1
-    near = near[:nn]
-    if nn > MAX_PAIR_EDGES:
-        near = near[np.argsort(edge_dist[near], kind="mergesort")[:MAX_PAIR_EDGES]]
-        nn = MAX_PAIR_EDGES
-    if nn >= 2:
-        pts = np.empty((nn * (nn - 1) // 2, 2))
-        npts = 0
-        for ii in range(nn):
-            i = near[ii]
+        for i in range(ne):  # edges ∩ sector edges (segments origin -> u·d)
             ax, ay, ex, ey = a[i, 0], a[i, 1], e[i, 0], e[i, 1]
-            for jj in range(ii + 1, nn):
-                j = near[jj]
-                den = ex * e[j, 1] - ey * e[j, 0]
+            pn = math.hypot(en[i, 0], en[i, 1])
+            if not pn > 0.0:
+                pn = 1.0
+            for side in range(2):
+                sx = u * (dlx if side == 0 else drx)
+                sy = u * (dly if side == 0 else dry)
+                den = ex * sy - ey * sx
                 if not abs(den) > 1e-15:
                     continue
                 inv = 1.0 / den
-                dx = a[j, 0] - ax
-                dy = a[j, 1] - ay
-                t = (dx * e[j, 1] - dy * e[j, 0]) * inv
-                if not (t >= 0.0 and t <= 1.0):
-                    continue
-                s2 = (dx * ey - dy * ex) * inv
-                if not (s2 >= 0.0 and s2 <= 1.0):
-                    continue
-                qx = en[i, 0] + en[j, 0]
-                qy = en[i, 1] + en[j, 1]
-                pn = math.hypot(qx, qy)
-                if not pn > 0.0:
-                    pn = 1.0
-                pts[npts, 0] = ax + t * ex + EPS * (qx / pn)
-                pts[npts, 1] = ay + t * ey + EPS * (qy / pn)
-                npts += 1
-        n_cand += 2 * npts
-        ps = _sorted_rows(pts, npts, vdx, vdy, d_best, u, full, half, dlx, dly, drx, dry)
-        kp = _first_free(ps, ps.shape[0], nrm, off, starts, covered, last)
-        if kp >= 0:
-            bx, by = ps[kp, 0], ps[kp, 1]
-            have = True
-    if have:
-        v_r, active, ttc = _done(bx, by, vd, normals, offsets, kept, p_rel, v_o, radius, u, 0.0, False)
-        return v_r, active, False, n_cand, ttc
+                ddx = 0.0 - ax
+                ddy = 0.0 - ay
+                t = (ddx * sy - ddy * sx) * inv
+                s2 = (ddx * ey - ddy * ex) * inv
+                if t >= 0.0 and t <= 1.0 and s2 >= 0.0 and s2 <= 1.0:
+                    cheap[m, 0] = ax + t * ex + EPS * (en[i, 0] / pn)
+                    cheap[m, 1] = ay + t * ey + EPS * (en[i, 1] / pn)
+                    m += 1
+    return cheap[:m].copy(), edge_dist
 
-    # no exact candidate is free: the sampled ring, then max time to first contact (boxed in)
+
+@njit(cache=True)
+def _edge_pairs(a, e, en, near):
+    """Intersections of the segments ``near`` pairwise (i < j in that order), pushed outside both (selection._edge_pairs)."""
+    nn = near.shape[0]
+    pts = np.empty((nn * (nn - 1) // 2, 2))
+    npts = 0
+    for ii in range(nn):
+        i = near[ii]
+        ax, ay, ex, ey = a[i, 0], a[i, 1], e[i, 0], e[i, 1]
+        for jj in range(ii + 1, nn):
+            j = near[jj]
+            den = ex * e[j, 1] - ey * e[j, 0]
+            if not abs(den) > 1e-15:
+                continue
+            inv = 1.0 / den
+            dx = a[j, 0] - ax
+            dy = a[j, 1] - ay
+            t = (dx * e[j, 1] - dy * e[j, 0]) * inv
+            if not (t >= 0.0 and t <= 1.0):
+                continue
+            s2 = (dx * ey - dy * ex) * inv
+            if not (s2 >= 0.0 and s2 <= 1.0):
+                continue
+            qx = en[i, 0] + en[j, 0]
+            qy = en[i, 1] + en[j, 1]
+            pn = math.hypot(qx, qy)
+            if not pn > 0.0:
+                pn = 1.0
+            pts[npts, 0] = ax + t * ex + EPS * (qx / pn)
+            pts[npts, 1] = ay + t * ey + EPS * (qy / pn)
+            npts += 1
+    return pts[:npts].copy()
+
+
+@njit(cache=True)
+def _ring_points(vdx, vdy, u, heading, ring_y, ring_speeds):
+    """selection._ring: speed-major rings at ring_speeds·u and at |v_d| (capped), courses heading + ring_y."""
     na = ring_y.shape[0]
     nsp = ring_speeds.shape[0] + 1
     ring = np.empty((nsp * na, 2))
     for i in range(nsp):
         if i < nsp - 1:
             r = u * ring_speeds[i]
-        else:  # the last ring at v_d's speed (capped at u_max)
+        else:
             r = u * (min(math.hypot(vdx, vdy), 1.0 * u) / max(u, 1e-12))
         for q in range(na):
             ang = heading + ring_y[q]
             ring[i * na + q, 0] = r * math.cos(ang)
             ring[i * na + q, 1] = r * math.sin(ang)
-    n_cand += nsp * na
-    rs = _sorted_rows(ring, nsp * na, vdx, vdy, np.inf, u, full, half, dlx, dly, drx, dry)
-    kr = _first_free(rs, rs.shape[0], nrm, off, starts, covered, last)
-    if kr >= 0:
-        v_r, active, ttc = _done(rs[kr, 0], rs[kr, 1], vd, normals, offsets, kept, p_rel, v_o, radius, u, 0.0,
-                                 False)
-        return v_r, active, False, n_cand, ttc
-    nc = min(srt.shape[0], MAX_PAIR_EDGES)
-    npool = rs.shape[0] + nc
-    if npool == 0:
-        pool = np.zeros((1, 2))
-    else:
-        pool = np.empty((npool, 2))
-        pool[: rs.shape[0]] = rs
-        pool[rs.shape[0]:] = srt[:nc]
+    return ring
+
+
+@njit(cache=True)
+def _boxed_pick(pool, vdx, vdy, p_rel, v_o, radius, u):
+    """Boxed in: the pool row with the largest time to first contact (rounded to 1e-6 s), ties nearest v_d."""
     hits = np.flatnonzero(_may_hit(p_rel, v_o, radius, u + REACH_TOL))
-    pick = -1
+    pick = 0
     best_score = 0.0
     best_dist = 0.0
     best_ttc = 0.0
     for i in range(pool.shape[0]):
-        x, y = pool[i, 0], pool[i, 1]
+        x = pool[i, 0]
+        y = pool[i, 1]
         ttc = TTC_NEVER
         for j in hits:
             t = _ttc_one(x, y, p_rel[j, 0], p_rel[j, 1], v_o[j, 0], v_o[j, 1], radius[j])
@@ -698,10 +690,79 @@ def select_kernel(vd, vertices, normals, offsets, p_rel, v_o, radius, u, heading
                 ttc = t
         score = np.rint(ttc * 1e6) / 1e6  # np.round(ttc, 6)
         dist = math.hypot(x - vdx, y - vdy)
-        if pick < 0 or score > best_score or (score == best_score and dist < best_dist):
-            pick, best_score, best_dist, best_ttc = i, score, dist, ttc
-    v_r, active, ttc = _done(pool[pick, 0], pool[pick, 1], vd, normals, offsets, kept, p_rel, v_o, radius, u,
-                             best_ttc, True)
+        if i == 0 or score > best_score or (score == best_score and dist < best_dist):
+            pick = i
+            best_score = score
+            best_dist = dist
+            best_ttc = ttc
+    return pick, best_ttc
+
+
+@njit(cache=True)
+def select_kernel(vd, vertices, normals, offsets, p_rel, v_o, radius, u, heading, s, ring_y, ring_speeds):
+    """Eq 15 (selection.select_velocity without a candidate filter): nearest free reachable velocity to v_d.
+
+    ``ring_y``: the fallback ring's course offsets from the heading, ``ring_speeds``: its speeds / u_max (the
+    ring at |v_d| is added here). Returns (v_r, active, boxed_in, candidates, ttc), the Selection fields.
+    """
+    vdx = vd[0]
+    vdy = vd[1]
+    full = s >= math.pi
+    half = s <= 0.5 * math.pi
+    dlx = math.cos(heading - s)
+    dly = math.sin(heading - s)
+    drx = math.cos(heading + s)
+    dry = math.sin(heading + s)
+    kept, starts, hp, nrm, off, covered = _relevant(normals, offsets, u)
+    last = np.full(1, -1, dtype=np.int64)
+    if _contains(vdx, vdy, u, full, half, dlx, dly, drx, dry) and (
+            not covered and _is_free(vdx, vdy, nrm, off, starts, last)):
+        v_r, active, ttc = _done(vdx, vdy, vd, normals, offsets, kept, p_rel, v_o, radius, u, 0.0, False)
+        return v_r, active, False, 1, ttc
+
+    a, e, en, ee = _segments(vertices, hp, nrm, u)
+    cheap, edge_dist = _cheap_candidates(vdx, vdy, a, e, en, ee, u, heading, full, dlx, dly, drx, dry)
+    n_cand = cheap.shape[0]
+    srt = _sorted_rows(cheap, n_cand, vdx, vdy, np.inf, u, full, half, dlx, dly, drx, dry)
+    k = _first_free(srt, srt.shape[0], nrm, off, starts, covered, last)
+    best = srt[k].copy() if k >= 0 else np.zeros(0)
+    d_best = math.hypot(best[0] - vdx, best[1] - vdy) if k >= 0 else np.inf
+
+    # pairwise edge intersections among the edges nearer than the best so far (both twins counted)
+    near = np.flatnonzero(edge_dist < d_best)
+    if near.shape[0] > MAX_PAIR_EDGES:
+        near = near[np.argsort(edge_dist[near], kind="mergesort")[:MAX_PAIR_EDGES]]
+    if near.shape[0] >= 2:
+        pts = _edge_pairs(a, e, en, near)
+        n_cand += 2 * pts.shape[0]
+        ps = _sorted_rows(pts, pts.shape[0], vdx, vdy, d_best, u, full, half, dlx, dly, drx, dry)
+        kp = _first_free(ps, ps.shape[0], nrm, off, starts, covered, last)
+        if kp >= 0:
+            best = ps[kp].copy()
+    if best.shape[0]:
+        v_r, active, ttc = _done(best[0], best[1], vd, normals, offsets, kept, p_rel, v_o, radius, u, 0.0, False)
+        return v_r, active, False, n_cand, ttc
+
+    # no exact candidate is free: the sampled ring, then max time to first contact (boxed in)
+    ring = _ring_points(vdx, vdy, u, heading, ring_y, ring_speeds)
+    n_cand += ring.shape[0]
+    rs = _sorted_rows(ring, ring.shape[0], vdx, vdy, np.inf, u, full, half, dlx, dly, drx, dry)
+    kr = _first_free(rs, rs.shape[0], nrm, off, starts, covered, last)
+    if kr >= 0:
+        v_r, active, ttc = _done(rs[kr, 0], rs[kr, 1], vd, normals, offsets, kept, p_rel, v_o, radius, u, 0.0,
+                                 False)
+        return v_r, active, False, n_cand, ttc
+    nc = min(srt.shape[0], MAX_PAIR_EDGES)
+    pool = np.zeros((max(rs.shape[0] + nc, 1), 2))
+    for i in range(rs.shape[0]):
+        pool[i, 0] = rs[i, 0]
+        pool[i, 1] = rs[i, 1]
+    for i in range(nc):
+        pool[rs.shape[0] + i, 0] = srt[i, 0]
+        pool[rs.shape[0] + i, 1] = srt[i, 1]
+    pick, ttc = _boxed_pick(pool, vdx, vdy, p_rel, v_o, radius, u)
+    v_r, active, ttc = _done(pool[pick, 0], pool[pick, 1], vd, normals, offsets, kept, p_rel, v_o, radius, u, ttc,
+                             True)
     return v_r, active, True, n_cand, ttc
 
 
@@ -758,6 +819,7 @@ def warm_up() -> float:
 
     from companion.config import load_method
 
+    from .risk import assess
     from .selection import Reachable, select_velocity
     from .tvo import avoid, expanded_obstacles
     from .types import TargetSet
@@ -766,6 +828,7 @@ def warm_up() -> float:
     if ENABLED:
         cfg = load_method("default")
         tg = TargetSet.of([1, 2], [[50.0, 5.0], [0.5, 0.0]], [[-3.0, 0.0], [0.0, 0.0]], [5.0, 5.0])
+        assess(tg.p, -tg.v, tg.radius, 2.0 * tg.radius, cfg.risk)
         for mode in ("tvo", "vo"):
             res = avoid(np.zeros(2), np.array([2.0, 0.0]), 0.0, 1.0, tg, np.array([2.0, 0.0]), cfg, 3.0, mode)
             obs = expanded_obstacles(res.obstacles.p_rel, tg.v, res.obstacles.radius_sum, res.risk.mu_comp,

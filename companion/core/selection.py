@@ -138,6 +138,7 @@ class _FreeTest:
         ends = np.cumsum(cnt)
         self.starts = (ends - cnt)[cnt > 0]
         self.nrm_t = np.ascontiguousarray(self.nrm.T)
+        self.csr = np.append(self.starts, self.flat.size).astype(np.int64) if kernels.ENABLED else None
 
     def __call__(self, v):
         """(M,) bool: rows of v outside (or on the boundary of) every obstacle."""
@@ -146,6 +147,8 @@ class _FreeTest:
             return np.zeros(m, dtype=bool)
         if self.flat.size == 0 or m == 0:
             return np.ones(m, dtype=bool)
+        if self.csr is not None:  # the same test, compiled with an early exit per candidate
+            return kernels.free_mask_kernel(kernels.f64(v), self.nrm, self.off, self.csr, False)
         viol = v @ self.nrm_t
         viol -= self.off
         if not self.single:
