@@ -41,7 +41,7 @@ from collections.abc import Callable
 from typing import Any
 
 from companion.config import ConfigError, load_boat, load_method
-from companion.core import kernels
+from companion.core import jit
 from companion.core.geometry import wrap_angle
 from companion.core.pipeline import Pipeline
 from companion.core.tracker import Tracker
@@ -150,7 +150,7 @@ class Daemon:
         cfg = self.cfg
         # load (or, first run after an install or upgrade, compile) the avoidance kernels before anything is
         # connected, so that the first real avoidance tick is not the one that pays for it
-        log.info("avoidance kernels ready in %.2f s", kernels.warm_up())
+        log.info("avoidance kernels ready in %.2f s", jit.warm_up())
         self.link = link = make_link(cfg, self.now_us)
         link.open()
         self.out(f"companion: connecting {cfg.mavlink.connection} (output {cfg.output.mode}, takeover "

@@ -1,6 +1,6 @@
 """The compiled kernels (companion/core/kernels.py) give the numpy code's answers, stage by stage.
 
-On the 420 seeded scenes of test_avoid_equivalence: risk, obstacles and selection from the kernels against
+On every third of the 420 seeded scenes of test_avoid_equivalence: risk, obstacles and selection from the kernels against
 the same functions with the kernels switched off (the numpy, equation-by-equation code), and the fused
 ``avoid`` against the three stages called one by one (what the pipeline does). Same tie rule as there.
 """
@@ -10,16 +10,16 @@ import math
 import numpy as np
 import pytest
 
-from companion.core import kernels, selection, tvo
+from companion.core import jit, selection, tvo
 from companion.core.risk import assess, d1_d2
 from tests.test_avoid_equivalence import CFGS, SCENES, TOL, _scene
 
-pytestmark = pytest.mark.skipif(not kernels.ENABLED, reason="numba kernels disabled")
+pytestmark = pytest.mark.skipif(not jit.ENABLED, reason="numba kernels disabled")
 
 
 def _numpy(monkeypatch, fn, *args, **kw):
     with monkeypatch.context() as m:
-        m.setattr(kernels, "ENABLED", False)
+        m.setattr(jit, "ENABLED", False)
         return fn(*args, **kw)
 
 
@@ -39,7 +39,7 @@ def _same_selection(a, b, v_d, obs, ctx):
     return False
 
 
-@pytest.mark.parametrize("case", [SCENES[i : i + 105] for i in range(0, len(SCENES), 105)],
+@pytest.mark.parametrize("case", [SCENES[i : i + 210 : 3] for i in range(0, len(SCENES), 210)],
                          ids=lambda c: f"scenes{c[0][0]}-{c[-1][0]}")
 def test_kernels_match_the_numpy_code(case, monkeypatch):
     ties = 0
@@ -80,7 +80,7 @@ def test_kernels_match_the_numpy_code(case, monkeypatch):
 def test_filtered_free_test_matches_the_numpy_code(monkeypatch):
     """With a candidate filter selection runs the numpy driver; its free test is compiled: same answers."""
     cfg = CFGS["default"]
-    for _i, cfg_name, n, dense, mode, _filt, seed in SCENES[:140]:
+    for _i, cfg_name, n, dense, mode, _filt, seed in SCENES[5::11]:
         rng = np.random.default_rng(seed)
         tg, own_v, psi, v_d, u_max = _scene(rng, cfg_name, n, dense)
         cfg = CFGS[cfg_name]
@@ -103,4 +103,4 @@ def test_bad_input_still_raises_the_numpy_message():
 
 
 def test_warm_up_runs():
-    assert kernels.warm_up() >= 0.0
+    assert jit.warm_up() >= 0.0

@@ -6,40 +6,45 @@ fastmath), so the answers agree with the numpy composition to the last bit or so
 tests/test_avoid_equivalence.py). Loops here are compiled: no Python loop per target runs in the hot path.
 
 ``@njit(cache=True)``: a process loads the compiled machine code from ``__pycache__`` on the first call of
-each kernel (the very first process after a source change compiles and writes it). ``warm_up()`` makes
-those first calls on tiny inputs, so a daemon can pay that at start instead of on its first real tick.
+each kernel (the very first process after a source change compiles and writes it). Callers reach this
+module through ``jit.kernels()`` (numba is imported on first use); ``jit.warm_up()`` makes those first
+calls on tiny inputs, so a daemon can pay that at start instead of on its first real tick.
 """
 
 from __future__ import annotations
 
 import math
-import os
 
 import numpy as np
+from numba import njit
 
-try:
-    from numba import njit
-except ImportError:  # pragma: no cover - numba is a dependency; without it the numpy code runs
-    njit = None
+from .jit import (  # noqa: F401  (parameter slots, shared with the callers)
+    P_B,
+    P_C,
+    P_CAP_FACTOR,
+    P_CAP_SEGMENTS,
+    P_EDGE_EPS,
+    P_INCLUDE,
+    P_K1,
+    P_K2,
+    P_KAPPA,
+    P_LAMBDA1,
+    P_LAMBDA2,
+    P_MARGIN,
+    P_REL_EDGE,
+    P_RHO1,
+    P_SECTOR,
+    P_STEPS,
+    P_TINY,
+    R_D1_EXTRA,
+    R_D2_FACTOR,
+    R_D2_MIN,
+    R_FLOOR,
+    R_W_DCPA,
+    R_W_TCPA,
+)
 
-__all__ = ["ENABLED", "risk_kernel", "obstacles_kernel", "select_kernel", "free_mask_kernel", "warm_up", "f64"]
-
-# COMPANION_JIT=0 runs the numpy code instead (debugging, comparisons); so does a missing numba.
-ENABLED = njit is not None and os.environ.get("COMPANION_JIT", "1") != "0"
-if njit is None:  # pragma: no cover
-
-    def njit(*args, **kwargs):
-        return args[0] if args and callable(args[0]) else (lambda f: f)
-
-
-def f64(a, shape=None):
-    """``a`` as a C-contiguous, writeable float64 array (one compiled specialisation per kernel argument)."""
-    a = np.asarray(a, dtype=np.float64)
-    if shape is not None and a.shape != shape:
-        a = np.broadcast_to(a, shape) if a.size != math.prod(shape) else a.reshape(shape)
-    if not (a.flags.c_contiguous and a.flags.writeable):
-        a = np.array(a, dtype=np.float64, order="C")
-    return a
+__all__ = ["risk_kernel", "obstacles_kernel", "select_kernel", "free_mask_kernel", "avoid_kernel"]
 
 TWO_PI = 2.0 * math.pi
 
@@ -104,12 +109,6 @@ def risk_kernel(p_rel, v_rel, d1, d2, v_floor, w_dcpa, w_tcpa):
 
 
 # ------------------------------------------------------------------------------------------ obstacles
-
-# slots of the parameter vectors (one float64 array per config: a kernel call with few arguments is cheaper)
-R_FLOOR, R_W_DCPA, R_W_TCPA, R_D1_EXTRA, R_D2_FACTOR, R_D2_MIN = range(6)
-(P_KAPPA, P_K1, P_LAMBDA1, P_RHO1, P_INCLUDE, P_LAMBDA2, P_K2, P_B, P_C, P_STEPS, P_MARGIN, P_SECTOR,
- P_CAP_SEGMENTS, P_CAP_FACTOR, P_TINY, P_REL_EDGE, P_EDGE_EPS) = range(17)
-
 
 @njit(cache=True)
 def _bottom(z, k):
@@ -805,34 +804,3 @@ def avoid_kernel(own_p, own_v, v_d, psi, r_own, u_max, tp, tv, tr, rprm, tprm, e
                                                     psi, tprm[P_SECTOR], ring_y, ring_speeds)
     return (finite, p_rel, radius_sum, risk, verts, normals, offsets, tvo, vb, vb_mag, dphi, v_r, active, boxed,
             n_cand, ttc)
-
-
-# ------------------------------------------------------------------------------------------- warm-up
-
-
-def warm_up() -> float:
-    """Call every kernel once on a tiny scene (loads the compiled code, or compiles it); returns seconds spent.
-
-    Through the public API, so that the argument types are the ones real ticks use.
-    """
-    import time
-
-    from companion.config import load_method
-
-    from .risk import assess
-    from .selection import Reachable, select_velocity
-    from .tvo import avoid, expanded_obstacles
-    from .types import TargetSet
-
-    t0 = time.perf_counter()
-    if ENABLED:
-        cfg = load_method("default")
-        tg = TargetSet.of([1, 2], [[50.0, 5.0], [0.5, 0.0]], [[-3.0, 0.0], [0.0, 0.0]], [5.0, 5.0])
-        assess(tg.p, -tg.v, tg.radius, 2.0 * tg.radius, cfg.risk)
-        for mode in ("tvo", "vo"):
-            res = avoid(np.zeros(2), np.array([2.0, 0.0]), 0.0, 1.0, tg, np.array([2.0, 0.0]), cfg, 3.0, mode)
-            obs = expanded_obstacles(res.obstacles.p_rel, tg.v, res.obstacles.radius_sum, res.risk.mu_comp,
-                                     res.risk.chi, res.risk.v_rel_norm, cfg.tvo, 3.0, expand=(mode == "tvo"))
-            select_velocity(np.array([2.0, 0.0]), obs, Reachable(3.0, 0.0, cfg.tvo.sector))
-            select_velocity(np.array([2.0, 0.0]), obs, Reachable(3.0, 0.0, cfg.tvo.sector), lambda c: c[:, 0] > 0)
-    return time.perf_counter() - t0

@@ -17,7 +17,7 @@ import numpy as np
 
 from companion.config import RiskConfig
 
-from . import kernels
+from . import jit
 from .geometry import wrap_angle
 
 __all__ = ["Risk", "assess", "d1_d2", "chi_angle", "dcpa_tcpa", "mu_dcpa", "t1_t2", "mu_tcpa", "mu_comp"]
@@ -93,16 +93,16 @@ _PARAMS: dict = {}
 
 
 def risk_params(cfg: RiskConfig) -> np.ndarray:
-    """The kernels' risk parameter vector of ``cfg`` (kernels.R_* slots), cached per config object."""
+    """The kernels' risk parameter vector of ``cfg`` (jit.R_* slots), cached per config object."""
     hit = _PARAMS.get(id(cfg))
     if hit is None or hit[0] is not cfg:
         prm = np.zeros(6)
-        prm[kernels.R_FLOOR] = cfg.v_rel_floor_mps
-        prm[kernels.R_W_DCPA] = cfg.w_dcpa
-        prm[kernels.R_W_TCPA] = cfg.w_tcpa
-        prm[kernels.R_D1_EXTRA] = cfg.d1_extra_m
-        prm[kernels.R_D2_FACTOR] = cfg.d2_factor
-        prm[kernels.R_D2_MIN] = cfg.d2_min_m
+        prm[jit.R_FLOOR] = cfg.v_rel_floor_mps
+        prm[jit.R_W_DCPA] = cfg.w_dcpa
+        prm[jit.R_W_TCPA] = cfg.w_tcpa
+        prm[jit.R_D1_EXTRA] = cfg.d1_extra_m
+        prm[jit.R_D2_FACTOR] = cfg.d2_factor
+        prm[jit.R_D2_MIN] = cfg.d2_min_m
         hit = _PARAMS[id(cfg)] = (cfg, prm)
     return hit[1]
 
@@ -115,10 +115,10 @@ def assess(p_rel, v_rel, d1, d2, cfg: RiskConfig) -> Risk:
     d1, d2 = np.asarray(d1, dtype=float), np.asarray(d2, dtype=float)
     if d1.shape != (n,) or d2.shape != (n,):
         d1, d2 = np.broadcast_to(d1, (n,)), np.broadcast_to(d2, (n,))
-    if kernels.ENABLED:  # the same equations fused per target (kernels.risk_kernel)
+    if jit.ENABLED:  # the same equations fused per target (kernels.risk_kernel)
         prm = risk_params(cfg)
-        o = kernels.risk_kernel(kernels.f64(p_rel), kernels.f64(v_rel), kernels.f64(d1), kernels.f64(d2),
-                                prm[kernels.R_FLOOR], prm[kernels.R_W_DCPA], prm[kernels.R_W_TCPA])
+        o = jit.kernels().risk_kernel(jit.f64(p_rel), jit.f64(v_rel), jit.f64(d1), jit.f64(d2),
+                                prm[jit.R_FLOOR], prm[jit.R_W_DCPA], prm[jit.R_W_TCPA])
         return Risk(chi=o[0], dcpa=o[1], tcpa=o[2], mu_dcpa=o[3], mu_tcpa=o[4], t1=o[5], t2=o[6], mu_comp=o[7],
                     v_rel_norm=o[8])
     range_ = np.hypot(p_rel[:, 0], p_rel[:, 1])

@@ -27,7 +27,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import kernels
+from . import jit
 
 __all__ = ["Reachable", "Selection", "select_velocity", "time_to_collision", "EPS"]
 
@@ -138,7 +138,7 @@ class _FreeTest:
         ends = np.cumsum(cnt)
         self.starts = (ends - cnt)[cnt > 0]
         self.nrm_t = np.ascontiguousarray(self.nrm.T)
-        self.csr = np.append(self.starts, self.flat.size).astype(np.int64) if kernels.ENABLED else None
+        self.csr = np.append(self.starts, self.flat.size).astype(np.int64) if jit.ENABLED else None
 
     def __call__(self, v):
         """(M,) bool: rows of v outside (or on the boundary of) every obstacle."""
@@ -148,7 +148,7 @@ class _FreeTest:
         if self.flat.size == 0 or m == 0:
             return np.ones(m, dtype=bool)
         if self.csr is not None:  # the same test, compiled with an early exit per candidate
-            return kernels.free_mask_kernel(kernels.f64(v), self.nrm, self.off, self.csr, False)
+            return jit.kernels().free_mask_kernel(jit.f64(v), self.nrm, self.off, self.csr, False)
         viol = v @ self.nrm_t
         viol -= self.off
         if not self.single:
@@ -313,9 +313,9 @@ def ring_offsets(sector_half_width: float) -> np.ndarray:
 
 def _select_compiled(v_d, obstacles, reachable: Reachable) -> Selection:
     """select_velocity without a candidate filter, in one compiled kernel (kernels.select_kernel): same answers."""
-    f64 = kernels.f64
+    f64 = jit.f64
     n = obstacles.n
-    v_r, active, boxed, n_cand, ttc = kernels.select_kernel(
+    v_r, active, boxed, n_cand, ttc = jit.kernels().select_kernel(
         f64(v_d), f64(obstacles.vertices), f64(obstacles.normals), f64(obstacles.offsets),
         f64(obstacles.p_rel, (n, 2)), f64(obstacles.v_o, (n, 2)), f64(obstacles.radius_sum, (n,)),
         float(reachable.u_max), float(reachable.heading), float(reachable.sector_half_width),
@@ -328,7 +328,7 @@ def select_velocity(
 ) -> Selection:
     """Eq 15: the free, reachable velocity nearest to v_d (v_d itself when it is free and reachable)."""
     v_d = np.asarray(v_d, dtype=float).reshape(2)
-    if candidate_filter is None and kernels.ENABLED:
+    if candidate_filter is None and jit.ENABLED:
         return _select_compiled(v_d, obstacles, reachable)
     region = _Region(reachable)
     n_all = obstacles.n

@@ -31,7 +31,7 @@ import numpy as np
 
 from companion.config import MethodConfig, TVOConfig
 
-from . import kernels
+from . import jit
 from .risk import Risk, assess, d1_d2, risk_params
 from .selection import _RING_SPEEDS, Reachable, Selection, ring_offsets, select_velocity
 
@@ -316,10 +316,10 @@ _PARAMS: dict = {}
 
 
 def tvo_params(cfg: TVOConfig) -> np.ndarray:
-    """The kernels' TVO parameter vector of ``cfg`` (kernels.P_* slots), cached per config object."""
+    """The kernels' TVO parameter vector of ``cfg`` (jit.P_* slots), cached per config object."""
     hit = _PARAMS.get(id(cfg))
     if hit is None or hit[0] is not cfg:
-        k = kernels
+        k = jit
         prm = np.zeros(17)
         for slot, value in ((k.P_KAPPA, cfg.kappa_s), (k.P_K1, cfg.k1), (k.P_LAMBDA1, cfg.lambda1),
                             (k.P_RHO1, cfg.rho1), (k.P_INCLUDE, float(bool(cfg.include_reported_speed))),
@@ -342,14 +342,14 @@ def expanded_obstacles(
     radius_sum = np.asarray(radius_sum, dtype=float)
     radius_sum = radius_sum.reshape(n) if radius_sum.size == n else np.full(n, float(radius_sum))
     kappa = float(cfg.kappa_s)
-    if kernels.ENABLED:  # the same construction fused per target (kernels.obstacles_kernel)
-        f64 = kernels.f64
+    if jit.ENABLED:  # the same construction fused per target (kernels.obstacles_kernel)
+        f64 = jit.f64
         if expand:
             mu, chi, vrn = f64(mu_comp, (n,)), f64(chi, (n,)), f64(v_rel_norm, (n,))
         else:
             mu = chi = vrn = np.zeros(n)
         p_rel, v_o, radius_sum = f64(p_rel), f64(v_o), f64(radius_sum)
-        verts, normals, offsets, tvo, vb, vb_mag, dphi = kernels.obstacles_kernel(
+        verts, normals, offsets, tvo, vb, vb_mag, dphi = jit.kernels().obstacles_kernel(
             p_rel, v_o, radius_sum, mu, chi, vrn, tvo_params(cfg), float(u_max), bool(expand))
         return Obstacles(vertices=verts, counts=np.full(n, verts.shape[1], dtype=np.int64), normals=normals,
                          offsets=offsets, tvo=tvo, vb=vb, vb_mag=vb_mag, delta_phi=dphi, p_rel=p_rel, v_o=v_o,
@@ -410,7 +410,7 @@ def avoid(
     """
     if mode not in MODES:
         raise ValueError(f"avoid: mode {mode!r} is not one of {', '.join(MODES)}")
-    if candidate_filter is None and kernels.ENABLED:
+    if candidate_filter is None and jit.ENABLED:
         res = _avoid_compiled(own_p, own_v, own_psi, r_own, tgt, v_d, method_cfg, u_max, mode)
         if res is not None:
             return res
@@ -447,7 +447,7 @@ def _avoid_compiled(own_p, own_v, own_psi, r_own, tgt, v_d, method_cfg: MethodCo
 
     The numpy path then reports the bad input with its error message.
     """
-    f64 = kernels.f64
+    f64 = jit.f64
     own_psi, r_own, u_max = float(own_psi), float(r_own), float(u_max)
     if u_max < 0.0 or r_own < 0.0:
         return None
@@ -456,7 +456,7 @@ def _avoid_compiled(own_p, own_v, own_psi, r_own, tgt, v_d, method_cfg: MethodCo
     tv, tr = f64(tgt.v, (n, 2)), f64(tgt.radius, (n,))
     tcfg = method_cfg.tvo
     (finite, p_rel, radius_sum, risk, verts, normals, offsets, tvo_, vb, vb_mag, dphi, v_r, active, boxed, n_cand,
-     ttc) = kernels.avoid_kernel(f64(own_p, (2,)), f64(own_v, (2,)), f64(v_d, (2,)), own_psi, r_own, u_max, tp, tv,
+     ttc) = jit.kernels().avoid_kernel(f64(own_p, (2,)), f64(own_v, (2,)), f64(v_d, (2,)), own_psi, r_own, u_max, tp, tv,
                                  tr, risk_params(method_cfg.risk), tvo_params(tcfg), mode == "tvo",
                                  ring_offsets(tcfg.sector), _RING_SPEEDS)
     if not finite:
