@@ -129,10 +129,12 @@ def _from_port(d):
 
 def test_stand_on_keeps_v_d_until_t_act_then_acts():
     """Rule 17: a crossing stand-on target whose obstacle holds v_d is stood on while TCPA > t_act (DESIGN §5)."""
-    c = METHOD.colregs
+    # a danger horizon shorter than the time to contact, so only the t_act rule is exercised here
+    method = dataclasses.replace(METHOD, colregs=dataclasses.replace(METHOD.colregs, standon_danger_s=10.0))
+    c = method.colregs
     tcpa0 = c.t_act_s + c.standon_guard_s  # just above the release; contact within kappa: the obstacle holds v_d
     for mode, stands_on in (("vo", False), ("tvo", True)):
-        pipe = Pipeline(METHOD, BOAT, _route(), mode=mode)
+        pipe = Pipeline(method, BOAT, _route(), mode=mode)
         d = pipe.step(_own(0), _from_port(0.5 * tcpa0)).diagnostics
         assert d.encounter == ("crossing_stand_on",) and d.tcpa[0] == pytest.approx(tcpa0)
         assert (d.v_r == pytest.approx(d.v_d)) is stands_on, mode
