@@ -21,17 +21,9 @@ def _cmd_sim(args: argparse.Namespace, rest: list[str]) -> int:
 
 
 def _cmd_table2(args: argparse.Namespace, rest: list[str]) -> int:
-    import importlib.util
-    from pathlib import Path
+    from companion.analysis import table2
 
-    path = Path(__file__).resolve().parent.parent / "tools" / "table2.py"
-    spec = importlib.util.spec_from_file_location("table2_tool", path)
-    if spec is None or not path.exists():
-        print(f"companion table2: {path} not found (a source checkout is needed)", file=sys.stderr)
-        return 2
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod.main(rest)
+    return table2.main(rest)
 
 
 def _cmd_run(args: argparse.Namespace, rest: list[str]) -> int:
@@ -44,7 +36,7 @@ COMMANDS = {
     "run": (_cmd_run, "run the companion daemon against an autopilot (MAVLink) and AIS"),
     "sim": (_cmd_sim, "run a scenario in lockstep (or over MAVLink) and report encounters"),
     "bench": (_cmd_bench, "time avoidance and control ticks"),
-    "table2": (_cmd_table2, "the paper's Table 2: star scenario, all three methods, N encounters (tools/table2.py)"),
+    "table2": (_cmd_table2, "the paper's Table 2: star scenario, all three methods, N encounters"),
 }
 
 

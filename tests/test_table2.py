@@ -1,24 +1,17 @@
-"""Table 2 (Fig 12, the star scenario) at reduced scale, through tools/table2.py.
+"""Table 2 (Fig 12, the star scenario) at reduced scale, through companion.analysis.table2.
 
 The full run (100 encounters per method, all three methods) takes minutes and is a tool, not a test:
-``python tools/table2.py`` (numbers in the commit log / report). Here: the proposed method over >= 10
+``companion table2`` (numbers in the commit log / report). Here: the proposed method over >= 10
 encounters (two 600 s runs, ~1 min) must have no collision (the paper: 0 in 100) and meet the scenario's [expect] block, and the
 tool must produce the paper-style table for all three methods on the same seeds.
 """
 
 from __future__ import annotations
 
-import importlib.util
-from pathlib import Path
-
 import pytest
 
+from companion.analysis import table2 as table2_tool
 from sitl.scenario import load_scenario
-
-_TOOL = Path(__file__).resolve().parent.parent / "tools" / "table2.py"
-_spec = importlib.util.spec_from_file_location("table2_tool", _TOOL)
-table2_tool = importlib.util.module_from_spec(_spec)
-_spec.loader.exec_module(table2_tool)
 
 
 @pytest.mark.slow
