@@ -234,7 +234,8 @@ class Daemon:
             if t >= self._next_setpoint_us:
                 self._schedule_setpoint(t)
                 self._send(make_setpoint(self.cfg.output.mode, t, own, tick, self.decision_diag, self.psi_c_dot))
-        elif fs.neutral and t >= self._next_setpoint_us:
+        elif fs.neutral and (t >= self._next_setpoint_us or fs.transition is not None):
+            # at once on entering failsafe (the autopilot may leave the mode within a tick), then at the rate
             self._schedule_setpoint(t)
             self._neutral_failsafe()
         elif not fs.command and not fs.neutral:

@@ -258,7 +258,7 @@ def test_guided_velocity_head_on_then_telemetry_cut(tmp_path):
         assert "no position" in hit[1] or "no autopilot heartbeat" in hit[1]
         # the position timeout is 2 s of daemon time = 2 / K s wall (plus scheduling slack)
         assert hit[0] - t0 < 2.0 / K + 1.5, f"failsafe {hit[0] - t0:.2f} s after the cut"
-        assert daemon.wait_for(lambda line: "neutral=" in line and "neutral=0 " not in line, timeout=3.0)
+        assert daemon.wait_for(lambda line: "neutral=" in line and "neutral=0 " not in line, timeout=3.0), daemon.text()[-4000:]
     finally:
         daemon.stop()
         vehicle.stop()
