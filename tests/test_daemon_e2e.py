@@ -8,6 +8,10 @@ Time: the vehicle runs ``--speedup K`` and the daemon ``--time-scale K`` (its cl
 simulated time), so a ~60 s encounter takes ~15 s of wall time. The truth comes from the vehicle's
 ``--print-state`` JSON lines; the ship moves at constant velocity from the vehicle's t = 0.
 
+Crossing (Rule 15): a ship from own starboard (88 m N, 135 m E, heading west at 3 m/s) on a collision course;
+own gives way and passes astern of it (never ahead of its bow: `companion.core.colregs.crossed_ahead`), in
+each output mode. NMEA: the daemon with ``[ais] ais_vessel = false`` sees the ship only as !AIVDM over UDP.
+
 Faults: killing the daemon (SIGKILL) in rc_override -> the vehicle's overrides expire after RC_OVERRIDE_TIME
 and its servos return to 1500 µs; stopping the vehicle (SIGSTOP: no telemetry) in guided_velocity -> the
 daemon goes to FAILSAFE (no position / heartbeat) within its timeout.
@@ -135,14 +139,18 @@ class Vehicle(Proc):
         return out
 
 
-def start_pair(tmp_path: Path, mode: str) -> tuple[Vehicle, Proc]:
+def start_pair(tmp_path: Path, mode: str, *, vessel: str | None = None, k: float = K, nmea: bool = True,
+               ais_vessel: bool = True, tag: str = "") -> tuple[Vehicle, Proc]:
+    """The vehicle (one ``--vessel``, default the head-on ship) and the daemon commanding it in ``mode``;
+    ``nmea`` / ``ais_vessel``: the daemon's [ais] sources (the vehicle always sends both)."""
     mport, aport = free_udp_port(), free_udp_port()
+    vessel = vessel or f"{MMSI}:{SHIP0[0]}:{SHIP0[1]}:180:{-SHIP_V[0]}:SHIP"
     vehicle = Vehicle(["sitl", "vehicle", "--boat", "otter", "--lat", str(ORIGIN[0]), "--lon", str(ORIGIN[1]),
-                       "--heading", "0", "--vessel", f"{MMSI}:{SHIP0[0]}:{SHIP0[1]}:180:{-SHIP_V[0]}:SHIP",
+                       "--heading", "0", "--vessel", vessel,
                        "--out", f"udpout:127.0.0.1:{mport}", "--ais-udp", f"127.0.0.1:{aport}",
-                       "--speedup", str(K), "--print-state", "0.25"], tmp_path)
+                       "--speedup", str(k), "--print-state", "0.25"], tmp_path)
     lat, lon = ned_to_geodetic(GOAL[0], GOAL[1], ORIGIN)
-    cfg = tmp_path / f"{mode}.toml"
+    cfg = tmp_path / f"{mode}{tag}.toml"
     cfg.write_text(f"""
 method = "default"
 boat = "otter"
@@ -154,8 +162,8 @@ attitude_hz = 20.0
 mode = "{mode}"
 rate_hz = 10.0
 [ais]
-nmea = true
-ais_vessel = true
+nmea = {str(nmea).lower()}
+ais_vessel = {str(ais_vessel).lower()}
 udp_host = "127.0.0.1"
 udp_port = {aport}
 [route]
@@ -171,7 +179,7 @@ arm = true
 [status]
 interval_s = 2.0
 """)
-    daemon = Proc([sys.executable, "-m", "companion.cli", "run", "--config", str(cfg), "--time-scale", str(K)],
+    daemon = Proc([sys.executable, "-m", "companion.cli", "run", "--config", str(cfg), "--time-scale", str(k)],
                   tmp_path)
     return vehicle, daemon
 
@@ -343,4 +351,104 @@ interval_s = 2.0
     finally:
         if daemon is not None:
             daemon.stop()
+        vehicle.stop()
+
+
+# --------------------------------------------------------------------------- crossing, give-way (Rules 15/16)
+
+K_X = 5.0  # speedup / time scale of the crossing and NMEA runs
+X_MMSI = 257002000
+X_SPEED = 3.0  # m/s, heading west
+X_T_MEET = 45.0  # s: both reach the crossing point then if own keeps north at ~u_d (2 m/s, ~2 s to speed up)
+X_SHIP0 = np.array([2.0 * X_T_MEET - 2.0, X_SPEED * X_T_MEET])  # (88, 135): bearing ~57 deg on own starboard
+X_SHIP_V = np.array([0.0, -X_SPEED])
+X_VESSEL = f"{X_MMSI}:{X_SHIP0[0]}:{X_SHIP0[1]}:270:{X_SPEED}:CROSSER"
+
+
+def crossing(states: list[dict], ship0=X_SHIP0, ship_v=X_SHIP_V) -> dict:
+    """CPA with a constant-velocity ship from the vehicle's truth, and where own crossed the ship's track line.
+
+    The vehicle's ``--print-state`` lines hold only the own ship (``--record`` writes nothing for the built-in
+    world), so the ship's true track is its constant velocity from the vehicle's t = 0, as in `encounter`.
+    ``astern``: own's along-track offsets from the ship (along its heading) at each crossing of its track line,
+    negative = behind its stern; ``ahead`` is `companion.core.colregs.crossed_ahead` on the same samples.
+    """
+    from companion.core.colregs import crossed_ahead
+
+    t = np.array([s["t"] for s in states])
+    own = np.array([[s["x"], s["y"]] for s in states])
+    ship = ship0 + t[:, None] * ship_v
+    psi = np.full(len(t), math.atan2(ship_v[1], ship_v[0]))
+    rel = ship - own
+    rng = np.hypot(rel[:, 0], rel[:, 1])
+    i = int(np.argmin(rng))
+    d = own - ship
+    cs, sn = np.cos(psi), np.sin(psi)
+    lat = cs * d[:, 1] - sn * d[:, 0]
+    along = cs * d[:, 0] + sn * d[:, 1]
+    idx = np.nonzero(lat[:-1] * lat[1:] <= 0.0)[0]
+    at = []
+    for j in idx:
+        den = lat[j] - lat[j + 1]
+        f = lat[j] / den if den != 0.0 else 0.0
+        at.append(float(along[j] + f * (along[j + 1] - along[j])))
+    return {"cpa": float(rng[i]), "t_cpa": float(t[i]), "t_end": float(t[-1]), "crossings_along": at,
+            "ahead": crossed_ahead(own, ship, psi), "min_east": float(own[: i + 1, 1].min()),
+            "max_east": float(own[: i + 1, 1].max())}
+
+
+def run_until_crossed(vehicle: Vehicle, daemon: Proc, timeout_wall: float) -> dict:
+    """Until own has crossed the ship's track line and the CPA is 5 s behind (or fail with both logs)."""
+    deadline = time.monotonic() + timeout_wall
+    while time.monotonic() < deadline:
+        st = vehicle.states()
+        if len(st) > 10:
+            e = crossing(st)
+            if e["crossings_along"] and e["t_end"] > e["t_cpa"] + 5.0:
+                return e
+        if daemon.p.poll() is not None or vehicle.p.poll() is not None:
+            break
+        time.sleep(0.2)
+    st = vehicle.states()
+    e = crossing(st) if len(st) > 1 else None
+    raise AssertionError(f"own did not cross the ship's track in time; {e}; last {st[-1] if st else None}\n"
+                         f"--- daemon\n{daemon.text()[-4000:]}")
+
+
+@pytest.mark.parametrize("mode", ["rc_override", "guided_velocity", "attitude_target"])
+def test_crossing_give_way_passes_astern(tmp_path, mode):
+    """A ship from own starboard (east, heading west at 3 m/s) on a collision course: own is the give-way
+    vessel (Rule 15) and must keep clear, passing astern of it, never crossing ahead of its bow."""
+    vehicle, daemon = start_pair(tmp_path, mode, vessel=X_VESSEL, k=K_X)
+    try:
+        e = run_until_crossed(vehicle, daemon, 45.0)
+        log = daemon.text()
+        print(f"crossing ({mode}): CPA {e['cpa']:.1f} m at t {e['t_cpa']:.1f} s, track crossed at along "
+              f"{[round(a, 1) for a in e['crossings_along']]} m, own east {e['min_east']:.1f}..{e['max_east']:.1f} m")
+        assert e["cpa"] > R_SUM, f"collision: CPA {e['cpa']:.1f} m <= {R_SUM:.1f} m\n{log[-3000:]}"
+        assert not e["ahead"], f"own crossed ahead of the ship's bow: {e}\n{log[-3000:]}"
+        assert all(a < 0.0 for a in e["crossings_along"]), f"not astern: {e}"
+        assert f"encounter crossing_give_way with MMSI {X_MMSI}" in log, log[-3000:]
+        assert "state=active" in log
+    finally:
+        daemon.stop()
+        vehicle.stop()
+
+
+# --------------------------------------------------------------------------- NMEA AIS as the only target source
+
+
+def test_nmea_only_head_on_rc_override(tmp_path):
+    """[ais] nmea = true, ais_vessel = false: the ship reaches the tracker only as !AIVDM over UDP (the vehicle
+    still sends AIS_VESSEL, which the daemon must ignore); the head-on is avoided as over MAVLink."""
+    vehicle, daemon = start_pair(tmp_path, "rc_override", k=K_X, nmea=True, ais_vessel=False, tag="_nmea")
+    try:
+        e = run_until_passed(vehicle, daemon, 45.0)
+        check_head_on(e, daemon)
+        log = daemon.text()
+        assert "AIS NMEA on" in log, log[-3000:]
+        assert "tgts=1" in log, log[-3000:]
+        assert f"encounter head_on with MMSI {MMSI}" in log, log[-3000:]
+    finally:
+        daemon.stop()
         vehicle.stop()
