@@ -24,7 +24,8 @@ from companion.config import _p
 from companion.core.types import US, OwnState
 
 
-def _wrap(a: float) -> float:
+def wrap_heading(a: float) -> float:
+    """Wrap a float angle to (-π, π], returning an already wrapped one exactly (sensors and traffic share it)."""
     if -math.pi < a <= math.pi:
         return a  # already wrapped: returned exactly
     w = math.fmod(a + math.pi, 2.0 * math.pi)
@@ -151,7 +152,7 @@ class SensorModel:
         if g is None or a is None:
             return None
         (pos_t, gv), (att_t, av) = g, a
-        return OwnState(t_us, gv[0], gv[1], gv[2], gv[3], _wrap(av[0]), av[1], pos_t, att_t)
+        return OwnState(t_us, gv[0], gv[1], gv[2], gv[3], wrap_heading(av[0]), av[1], pos_t, att_t)
 
     @property
     def gnss_samples(self) -> int:

@@ -29,16 +29,9 @@ import numpy as np
 from companion.config import _p
 from companion.core.types import US, TargetReport, TargetSet
 
+from .sensors import wrap_heading
+
 KNOT = 1852.0 / 3600.0  # m/s
-
-
-def _wrap(a: float) -> float:
-    if -math.pi < a <= math.pi:
-        return a  # already wrapped: returned exactly
-    w = math.fmod(a + math.pi, 2.0 * math.pi)
-    if w <= 0.0:
-        w += 2.0 * math.pi
-    return w - math.pi
 
 
 def _choice(*choices: str, default: Any = None) -> Any:
@@ -210,7 +203,7 @@ class Vessel:
         raise NotImplementedError
 
     def _set_velocity(self, u: float, psi: float) -> None:
-        self.u, self.psi = u, _wrap(psi)
+        self.u, self.psi = u, wrap_heading(psi)
         self.v = u * np.array([math.cos(self.psi), math.sin(self.psi)])
 
 
@@ -321,7 +314,7 @@ class RuleBreaker(Vessel):
                     self.triggered_at_s = t_s
                     self._target_psi = self.psi - math.radians(b.turn_deg)  # port = anticlockwise
             if self._target_psi is not None:
-                err = _wrap(self._target_psi - self.psi)
+                err = wrap_heading(self._target_psi - self.psi)
                 step = math.radians(b.turn_rate_dps) * dt
                 self._set_velocity(self.u, self.psi + max(-step, min(step, err)))
                 self.psi_d = self.psi
@@ -385,7 +378,7 @@ class Active(Vessel):
         lim = self.boat.limits
         du = (self.u_c - self.u) / self.b.speed_tau_s
         du = max(-lim.max_surge_acc_mps2, min(lim.max_surge_acc_mps2, du))
-        dpsi = _wrap(self.psi_c - self.psi) / self.b.heading_tau_s
+        dpsi = wrap_heading(self.psi_c - self.psi) / self.b.heading_tau_s
         dpsi = max(-lim.max_yaw_rate_rps, min(lim.max_yaw_rate_rps, dpsi))
         u = min(max(0.0, self.u + du * dt), lim.top_speed_mps)
         v_old = self.v
@@ -455,7 +448,7 @@ class _AisChannel:
             vn=float(vessel.v[0] + c.vel_sigma_mps * n[2]),
             ve=float(vessel.v[1] + c.vel_sigma_mps * n[3]),
             radius=float(vessel.spec.radius_m),
-            heading=_wrap(vessel.psi + math.radians(c.heading_sigma_deg) * n[4]),
+            heading=wrap_heading(vessel.psi + math.radians(c.heading_sigma_deg) * n[4]),
             nav_status=int(vessel.spec.nav_status),
             source="sitl",
         )
