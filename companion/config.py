@@ -67,6 +67,10 @@ class TVOConfig:
     # selection hysteresis (ours, core/pipeline.py): keep the previous decision's way round each obstacle
     # (port leg, starboard leg, or slowing under the truncation) unless switching saves more than this
     side_hysteresis_mps: float = _p("m/s", 0.0, default=0.0)
+    # transition check (ours, core/transition.py): a candidate must also keep clear on the way to it (turn and
+    # speed change at the boat's limits) over this horizon (0: off), sampled at this step
+    transition_horizon_s: float = _p("s", 0.0, default=0.0)
+    transition_step_s: float = _p("s", 0.0, lo_open=True, default=0.25)
 
     @property
     def b(self) -> float:
@@ -96,8 +100,11 @@ class ColregsConfig:
     # w_DCPA >= mu_on a small DCPA alone reaches mu_on at any range, so without a horizon an encounter
     # opens (and freezes its class) thousands of seconds before the meeting; the TOMLs use kappa.
     open_tcpa_s: float = _p("s", 0.0, lo_open=True, default=math.inf)
-    t_act_s: float = _p("s", 0.0)  # stand-on may act once TCPA <= t_act (Rule 17(b))
-    # stand-on (ours, core/pipeline.py): while TCPA > t_act own ship stands on (the target's obstacle does not
+    t_act_s: float = _p("s", 0.0)  # stand-on may act once the time left to act <= t_act (Rule 17(b))
+    # what "time left" is (core/colregs.time_left_to_act): "close_quarters" = the earlier of TCPA and the time
+    # at which standing on brings the target within d1 (ours); "tcpa" = TCPA alone (DESIGN §5 as written)
+    t_act_measure: str = field(default="close_quarters", metadata={"choices": ("close_quarters", "tcpa")})
+    # stand-on (ours, core/pipeline.py): while time left > t_act own ship stands on (the target's obstacle does not
     # move v_d) unless keeping v_d would bring it within d1 of the target in <= this time (then act: a breach)
     standon_danger_s: float = _p("s", 0.0, default=0.0)
     # ... and releases when its TCPA estimate + this <= t_act (estimation noise; the analysis uses the true TCPA)

@@ -347,14 +347,24 @@ def test_judge_stand_on_deviation_only_counts_before_t_act():
     kw = dict(tcpa=tcpa)
     for kind in (E.CROSSING_STAND_ON, E.OVERTAKEN):
         assert not _judge(kind, own_p, own_v, tgt_p, tgt_v, own_psi=psi_ok, **kw).violated
-        psi_early = np.where(t < 10, D(30), 0.0)  # TCPA > t_act = 10 s
+        psi_early = np.where((t >= 2) & (t < 10), D(30), 0.0)  # TCPA > t_act = 10 s
         v = _judge(kind, own_p, own_v, tgt_p, tgt_v, own_psi=psi_early, **kw)
         assert v.violated and "course" in v.rule
         psi_late = np.where(t > 31, D(30), 0.0)  # TCPA < 9 s: Rule 17(b)
         assert not _judge(kind, own_p, own_v, tgt_p, tgt_v, own_psi=psi_late, **kw).violated
-        u = np.where(t < 5, 0.1, 0.5)  # slowed down early
+        u = np.where((t >= 2) & (t < 5), 0.1, 0.5)  # slowed down early
         v = _judge(kind, own_p, own_v, tgt_p, tgt_v, own_psi=psi_ok, own_u=u, **kw)
         assert v.violated and "speed" in v.rule
+        # opened while still returning from an earlier manoeuvre (30 deg off, coming back): no change of course
+        psi_back = np.radians(np.clip(30.0 - 5.0 * t, 0.0, None))
+        assert not _judge(kind, own_p, own_v, tgt_p, tgt_v, own_psi=psi_back, **kw).violated
+        # ... but turning away again from there, by more than the tolerance, is
+        psi_away = np.radians(np.where(t < 4, 30.0 - 5.0 * t, 10.0 + 10.0 * (t - 4)))
+        v = _judge(kind, own_p, own_v, tgt_p, tgt_v, own_psi=np.minimum(psi_away, D(60)), **kw)
+        assert v.violated and "course" in v.rule
+        # the time left to act, when given, decides instead of the TCPA (close quarters before CPA)
+        left = np.where(t < 2, 30.0, 9.0)
+        assert not _judge(kind, own_p, own_v, tgt_p, tgt_v, own_psi=psi_early, time_left=left, **kw).violated
     # after TCPA first reached t_act, own ship's manoeuvre lengthens the TCPA again: released, not a violation
     tc_back = np.where(t < 31, 40.0 - t, 30.0)
     psi_after = np.where(t >= 31, D(30), 0.0)

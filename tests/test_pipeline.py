@@ -127,16 +127,48 @@ def _from_port(d):
     return TargetSet.of([42], [[d, d]], [[-0.5, 0.0]], [2.5])
 
 
+def _d1():
+    return BOAT.hull.radius_m + 2.5 + METHOD.risk.d1_extra_m
+
+
+def _from_port_left(left_s):
+    """``_from_port`` placed so that standing on (own at v_d, 0.5 m/s east) reaches d1 in ``left_s`` seconds.
+
+    Closing at 0.5·√2 m/s on the diagonal: time to d1 = TCPA − d1/(0.5·√2) = 2d − √2·d1.
+    """
+    return _from_port(0.5 * (left_s + math.sqrt(2.0) * _d1()))
+
+
+def test_time_left_to_act_is_the_earlier_of_tcpa_and_close_quarters():
+    from companion.core import colregs
+
+    c = METHOD.colregs
+    p, v_own, v_o = np.array([[10.0, 10.0]]), np.array([[0.0, 0.5]]), np.array([[-0.5, 0.0]])
+    tcpa = 20.0
+    cq = tcpa - math.sqrt(2.0) * _d1()
+    assert colregs.time_left_to_act(p, v_own, v_o, _d1(), c)[0] == pytest.approx(cq)
+    assert colregs.time_left_to_act(p, v_own, v_o, _d1(), dataclasses.replace(c, t_act_measure="tcpa"))[0] == (
+        pytest.approx(tcpa))
+    # passing wide of d1: TCPA; already inside d1 and closing: 0; opening: TCPA < 0; no relative motion: inf
+    assert colregs.time_left_to_act([[10.0, 30.0]], v_own, v_o, _d1(), c)[0] == pytest.approx(40.0)
+    assert colregs.time_left_to_act([[2.0, 2.0]], v_own, v_o, _d1(), c)[0] == 0.0
+    assert colregs.time_left_to_act([[-2.0, -2.0]], v_own, v_o, _d1(), c)[0] < 0.0
+    assert colregs.time_left_to_act(p, v_o, v_o, _d1(), c)[0] == math.inf
+
+
 def test_stand_on_keeps_v_d_until_t_act_then_acts():
-    """Rule 17: a crossing stand-on target whose obstacle holds v_d is stood on while TCPA > t_act (DESIGN §5)."""
-    # a danger horizon shorter than the time to contact, so only the t_act rule is exercised here
-    method = dataclasses.replace(METHOD, colregs=dataclasses.replace(METHOD.colregs, standon_danger_s=10.0))
+    """Rule 17: a crossing stand-on target whose obstacle holds v_d is stood on while time left > t_act (DESIGN §5)."""
+    # a danger horizon shorter than the time to contact, so only the t_act rule is exercised here; t_act 15 s so
+    # that the plain VO's obstacle (truncated by a chord, R with the margin) already holds v_d while tvo stands on
+    method = dataclasses.replace(METHOD, colregs=dataclasses.replace(METHOD.colregs, standon_danger_s=10.0,
+                                                                     t_act_s=15.0))
     c = method.colregs
-    tcpa0 = c.t_act_s + c.standon_guard_s  # just above the release; contact within kappa: the obstacle holds v_d
+    left0 = c.t_act_s  # estimate + guard above t_act; contact within kappa: the obstacle holds v_d
     for mode, stands_on in (("vo", False), ("tvo", True)):
         pipe = Pipeline(method, BOAT, _route(), mode=mode)
-        d = pipe.step(_own(0), _from_port(0.5 * tcpa0)).diagnostics
-        assert d.encounter == ("crossing_stand_on",) and d.tcpa[0] == pytest.approx(tcpa0)
+        d = pipe.step(_own(0), _from_port_left(left0)).diagnostics
+        assert d.encounter == ("crossing_stand_on",)
+        assert d.tcpa[0] == pytest.approx(left0 + math.sqrt(2.0) * _d1())  # TCPA itself is later
         assert (d.v_r == pytest.approx(d.v_d)) is stands_on, mode
         assert d.active.tolist() == [not stands_on]
         if mode == "tvo":
@@ -150,9 +182,22 @@ def test_stand_on_keeps_v_d_until_t_act_then_acts():
 def test_stand_on_is_abandoned_when_dangerous():
     danger = dataclasses.replace(METHOD, colregs=dataclasses.replace(METHOD.colregs, standon_danger_s=30.0))
     pipe = Pipeline(danger, BOAT, _route())
-    d = pipe.step(_own(0), _from_port(0.5 * (METHOD.colregs.t_act_s + METHOD.colregs.standon_guard_s))).diagnostics
+    d = pipe.step(_own(0), _from_port_left(METHOD.colregs.t_act_s + METHOD.colregs.standon_guard_s)).diagnostics
     assert d.encounter == ("crossing_stand_on",) and d.active.tolist() == [True]
     assert pipe.encounters.open[42].released_by == "danger"
+
+
+def test_stand_on_releases_at_close_quarters_before_tcpa_reaches_t_act():
+    """A slow closing target is at d1 long before its TCPA reaches t_act: own may act by the time left."""
+    c = METHOD.colregs
+    pipe = Pipeline(METHOD, BOAT, _route())
+    d = pipe.step(_own(0), _from_port_left(c.t_act_s - c.standon_guard_s - 1.0)).diagnostics
+    assert d.tcpa[0] > c.t_act_s and d.active.tolist() == [True]
+    assert pipe.encounters.open[42].released_by == "t_act"
+    tcpa_only = dataclasses.replace(METHOD, colregs=dataclasses.replace(c, t_act_measure="tcpa", standon_danger_s=0.0))
+    pipe = Pipeline(tcpa_only, BOAT, _route())
+    d = pipe.step(_own(0), _from_port_left(c.t_act_s - c.standon_guard_s - 1.0)).diagnostics
+    assert pipe.encounters.standing_on([42]).tolist() == [True] and d.v_r == pytest.approx(d.v_d)
 
 
 def test_stand_on_does_not_stop_avoiding_a_give_way_target():

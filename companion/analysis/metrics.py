@@ -32,7 +32,8 @@ How things are measured (the choices the paper leaves open):
   for avoidance and analysis, DESIGN §5), with own ship's logged heading, measured surge ``u`` and
   guidance (ψ_d, u_d), and the recomputed TCPA. Head-on: starboard-to-starboard or a turn to port of
   ψ_d beyond ``port_turn_tol``; give-way: crossed ahead of the target's bow; overtaking: none; stand-on:
-  course/speed off its guidance beyond the stand-on tolerances while TCPA > t_act.
+  course/speed off its guidance beyond the stand-on tolerances while the time left to act
+  (``core.colregs.time_left_to_act``, own standing on at its logged guidance) is above t_act.
 - *Chattering*: reversals of the turn direction of ψ_c, with hysteresis: a reversal counts once ψ_c
   has moved ``chatter_deadband_deg`` back from its last extreme (sample-rate independent), per
   minute of run time.
@@ -403,6 +404,20 @@ def evaluate(
     )
 
 
+def _stand_on_time_left(log: RunLog, method: MethodConfig, j: int, w: slice) -> np.ndarray:
+    """(T_w,) ``colregs.time_left_to_act`` of target j over window w: own standing on at its guidance (u_d, ψ_d).
+
+    The same counterfactual the pipeline's stand-on test takes (own at v_d), with true states; v_d is taken
+    over ground as u_d along ψ_d (no current estimate in the log).
+    """
+    own, tg = log.own, log.targets[j]
+    psi_d = np.asarray(log.psi_d, dtype=float)[w]
+    u_d = np.asarray(log.u_d, dtype=float)[w]
+    v_stand = np.stack([u_d * np.cos(psi_d), u_d * np.sin(psi_d)], axis=-1)
+    d1, _ = risk.d1_d2(own.radius, tg.radius, method.risk)
+    return colregs.time_left_to_act(tg.p[w] - own.p[w], v_stand, tg.v[w], float(np.asarray(d1)), method.colregs)
+
+
 def _encounter(log, method, j, i0, i1, why, dseg, sseg, mu, tcpa, rng, rsum) -> EncounterMetrics:
     t = np.asarray(log.t, dtype=float)
     T = len(t)
@@ -452,6 +467,7 @@ def _encounter(log, method, j, i0, i1, why, dseg, sseg, mu, tcpa, rng, rsum) -> 
         method.colregs,
         tcpa=np.nan_to_num(tcpa[w, j], nan=-1.0),
         own_u=np.asarray(log.u, dtype=float)[w],
+        time_left=np.nan_to_num(_stand_on_time_left(log, method, j, w), nan=-1.0),
     )
 
     return EncounterMetrics(

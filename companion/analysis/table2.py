@@ -9,6 +9,11 @@ Runs ``config/scenarios/fig12_star.toml`` with seeds S, S+1, ... and every metho
 simulation speed. All three are judged by ``companion.analysis.metrics.evaluate`` with the scenario's one
 method configuration (same margin, same COLREGS thresholds): only the avoidance mode differs.
 
+Runs are long (``RUN_DURATION_S``, 3200 s, about 4 star loops and 10 circle laps) rather than many: the traffic
+is deterministic and a seed varies only the noise, so the scenario's own 600 s (the first ~0.8 star loop)
+repeated the same nine encounters on every seed; over a long run the circle's 314 s lap and the star's 761 s
+loop drift apart and every encounter has its own geometry (two runs give the 100).
+
 The run counts as a test of the method only if it is hard: ``vo`` must show at least one collision or at
 least ten violations (the paper's VO had 4 and 18 in 100); the tool says whether it was.
 """
@@ -25,6 +30,7 @@ from pathlib import Path
 SCENARIO = "fig12_star"
 METHODS = ("vo", "vo-colregs", "tvo")  # the paper's row order
 PAPER = {"vo": (100, 4, 18), "vo-colregs": (100, 2, 0), "tvo": (100, 0, 5)}  # Table 2: encounters, collisions, violations
+RUN_DURATION_S = 3200.0  # s per run (module docstring); --duration overrides
 
 
 def _run(args):
@@ -44,7 +50,7 @@ def run_table2(
     *,
     methods=METHODS,
     scenario: str = SCENARIO,
-    duration_s: float | None = None,
+    duration_s: float | None = RUN_DURATION_S,
     jobs: int = 1,
     max_runs: int = 50,
     log=None,
@@ -119,7 +125,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0, help="first seed (0)")
     p.add_argument("--json", metavar="FILE", help="write the totals as JSON ('-' for stdout)")
     p.add_argument("--jobs", type=int, default=1, help="worker processes (1)")
-    p.add_argument("--duration", type=float, default=None, help="override the scenario duration per run, s")
+    p.add_argument("--duration", type=float, default=RUN_DURATION_S,
+                   help=f"simulated seconds per run ({RUN_DURATION_S:.0f}: long runs, distinct encounters)")
     p.add_argument("--methods", default=",".join(METHODS), help="comma-separated subset of " + ",".join(METHODS))
     p.add_argument("--quiet", action="store_true", help="no per-run lines")
     return p

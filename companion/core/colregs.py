@@ -182,17 +182,45 @@ def opens(mu_comp, tcpa, cfg: ColregsConfig) -> np.ndarray:
         return (mu >= cfg.mu_on) & (tc > 0.0) & (tc <= cfg.open_tcpa_s)
 
 
-def may_act(tcpa, cfg: ColregsConfig) -> np.ndarray:
-    """Rule 17(b): a stand-on vessel may act once TCPA ≤ t_act, the one definition for avoidance and analysis.
+def time_left_to_act(p_rel, v_stand, v_o, d_close, cfg: ColregsConfig) -> np.ndarray:
+    """Rule 17: the time the give-way vessel still has to act while own ship stands on (broadcasts over (..., 2)).
 
-    The first time this holds in an encounter releases own ship from standing on for the rest of that
-    encounter (the pipeline latches it with ``EncounterBook.release``; ``judge_encounter`` judges only the
-    samples before it): once
-    it has acted, its own manoeuvre changes the TCPA (turning away lengthens it), which is not a new
+    ``p_rel`` = P_target − P_own, ``v_stand`` own velocity if it stands on (its guidance v_d), ``v_o`` the
+    target's velocity, ``d_close`` close quarters (d1 = r_R + r_o + d1_extra). With
+    ``cfg.t_act_measure = "tcpa"`` this is TCPA (DESIGN §5 as written). With ``"close_quarters"`` (ours) it is
+    the earlier of TCPA and the first time the relative motion comes within ``d_close`` (0 when already within
+    it and closing): with a slow relative speed a target on a collision course is at d1 long before its TCPA
+    (0.4 m/s closing, d1 = 7.5 m: 19 s before), so "stand on while TCPA > t_act" would demand standing on into
+    contact, where Rule 17(a)(ii)/(b) lets, then makes, the stand-on vessel act. +inf for no relative motion.
+    """
+    p = np.asarray(p_rel, dtype=float)
+    w = np.asarray(v_stand, dtype=float) - np.asarray(v_o, dtype=float)
+    pw = p[..., 0] * w[..., 0] + p[..., 1] * w[..., 1]
+    ww = w[..., 0] * w[..., 0] + w[..., 1] * w[..., 1]
+    moving = ww > 0.0
+    safe = np.where(moving, ww, 1.0)
+    with np.errstate(invalid="ignore"):
+        tcpa = np.where(moving, pw / safe, np.inf)
+        if cfg.t_act_measure == "tcpa":
+            return tcpa
+        c = p[..., 0] * p[..., 0] + p[..., 1] * p[..., 1] - np.asarray(d_close, dtype=float) ** 2
+        disc = pw * pw - ww * c
+        enters = moving & (pw > 0.0) & (disc >= 0.0)
+        t_close = np.where(enters, np.maximum((pw - np.sqrt(np.maximum(disc, 0.0))) / safe, 0.0), np.inf)
+        return np.minimum(tcpa, t_close)
+
+
+def may_act(time_left, cfg: ColregsConfig) -> np.ndarray:
+    """Rule 17(b): a stand-on vessel may act once the time left to act ≤ t_act; one definition for avoidance and analysis.
+
+    ``time_left`` is ``time_left_to_act`` (or a TCPA where only that is known). The first time this holds in
+    an encounter releases own ship from standing on for the rest of that encounter (the pipeline latches it
+    with ``EncounterBook.release``; ``judge_encounter`` judges only the samples before it): once it has
+    acted, its own manoeuvre changes the geometry (turning away lengthens the TCPA), which is not a new
     obligation to stand on. NaN gives False.
     """
     with np.errstate(invalid="ignore"):
-        return np.asarray(tcpa, dtype=float) <= cfg.t_act_s
+        return np.asarray(time_left, dtype=float) <= cfg.t_act_s
 
 
 def closes(tcpa, rng, d2) -> np.ndarray:
@@ -432,19 +460,24 @@ def judge_encounter(
     *,
     tcpa=None,
     own_u=None,
+    time_left=None,
 ) -> Verdict:
     """DESIGN §5 violation verdict for one encounter over its recorded window (T samples, open → close).
 
     Arrays on one time base: own_p (T,2), own_psi (T,), own_v (T,2) over ground, psi_d (T,), u_d (T,)
     own guidance (before avoidance), tgt_p (T,2), tgt_v (T,2), tgt_psi (T,) (NaN -> course over ground).
-    ``tcpa`` (T,) defaults to ``tcpa_series``; ``own_u`` (T,) measured surge, defaults to |own_v|.
+    ``tcpa`` (T,) defaults to ``tcpa_series``; ``own_u`` (T,) measured surge, defaults to |own_v|;
+    ``time_left`` (T,) the stand-on time left to act (``time_left_to_act``), defaults to ``tcpa``.
     - HEAD_ON: violated if the target passed on own's starboard at CPA (minimum range sample), or own's
       heading was more than port_turn_tol to port of ψ_d at any sample with TCPA > 0;
     - CROSSING_GIVE_WAY, RULE18_GIVE_WAY: violated if own crossed ahead of the target's bow (``crossed_ahead``);
     - OVERTAKING, NONE: never (either side is allowed);
-    - CROSSING_STAND_ON, OVERTAKEN: violated if, at any sample before the first with TCPA ≤ t_act
+    - CROSSING_STAND_ON, OVERTAKEN: violated if, at any sample before the first with time left ≤ t_act
       (``may_act``: from then on Rule 17(b) lets own ship act), |wrap(ψ − ψ_d)| > standon_course_tol or
-      |u − u_d| > standon_speed_tol.
+      |u − u_d| > standon_speed_tol. An encounter that opens while own ship is still off its guidance from
+      an earlier manoeuvre (returning to its route after giving way to another vessel) is not a change of
+      course or speed for this one: until own is first back within a tolerance, a sample counts only when
+      its deviation exceeds the smallest since the opening by a further tolerance (turning away again).
     """
     kind = Encounter(int(kind))
     own_p = np.asarray(own_p, dtype=float).reshape(-1, 2)
@@ -474,10 +507,25 @@ def judge_encounter(
         return Verdict(False, kind.rule)
     # stand-on (crossing or overtaken)
     speed = np.hypot(own_v[:, 0], own_v[:, 1]) if own_u is None else np.asarray(own_u, dtype=float).reshape(n)
-    early = ~np.logical_or.accumulate(may_act(tc, cfg))  # before own ship may act (latched, as EncounterBook)
-    bad_course = np.abs(_wrap(own_psi - psi_d)) > cfg.standon_course_tol
-    bad_speed = np.abs(speed - u_d) > cfg.standon_speed_tol_mps
+    left = tc if time_left is None else np.asarray(time_left, dtype=float).reshape(n)
+    early = ~np.logical_or.accumulate(may_act(left, cfg))  # before own ship may act (latched, as EncounterBook)
+    bad_course = _off_guidance(np.abs(_wrap(own_psi - psi_d)), cfg.standon_course_tol)
+    bad_speed = _off_guidance(np.abs(speed - u_d), cfg.standon_speed_tol_mps)
     if np.any(early & (bad_course | bad_speed)):
         what = "course" if np.any(early & bad_course) else "speed"
-        return Verdict(True, f"{kind.rule}: stand-on vessel changed {what} while TCPA > t_act")
+        return Verdict(True, f"{kind.rule}: stand-on vessel changed {what} while time left to act > t_act")
     return Verdict(False, kind.rule)
+
+
+def _off_guidance(dev: np.ndarray, tol: float) -> np.ndarray:
+    """(T,) bool: deviation ``dev`` ≥ 0 from guidance counts as a stand-on change (``judge_encounter``).
+
+    Beyond ``tol``, except while own ship has not yet been back within ``tol`` since the window opened
+    (still returning from an earlier manoeuvre): then only beyond the smallest deviation so far + ``tol``.
+    """
+    dev = np.nan_to_num(np.asarray(dev, dtype=float), nan=0.0)
+    if dev.size == 0:
+        return dev.astype(bool)
+    back = np.logical_or.accumulate(dev <= tol)
+    least = np.minimum.accumulate(dev)
+    return np.where(back, dev > tol, dev > least + tol)

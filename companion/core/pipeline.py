@@ -12,6 +12,7 @@ The daemon (real time), the lockstep runner and replay all call ``Pipeline.step`
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -24,6 +25,7 @@ from companion.core.geometry import wrap_angle
 from companion.core.guidance import GuidanceOutput, LOSGuidance, Route
 from companion.core.risk import assess, d1_d2
 from companion.core.selection import Reachable, Selection, select_velocity, time_to_collision
+from companion.core.transition import TransitionCheck
 from companion.core.tvo import expanded_obstacles
 from companion.core.types import Diagnostics, OwnState, TargetSet, ThrusterCommand
 
@@ -144,8 +146,8 @@ class Pipeline:
             sel = Selection(v_r=v_d.copy(), active=np.zeros(len(targets), dtype=bool), boxed_in=False,
                             candidates=1, ttc=math.inf)
         else:
-            sel = select_velocity(v_d, obstacles, reachable, candidate_filter)
-            sel = self._keep_exits(sel, v_d, obstacles, reachable, candidate_filter, targets, risk.tcpa)
+            sel, used_filter = self._select(v_d, obstacles, reachable, candidate_filter, own)
+            sel = self._keep_exits(sel, v_d, obstacles, reachable, used_filter, targets, risk.tcpa)
         v_r = np.asarray(sel.v_r, dtype=float)
 
         # Eq 22: v_R is over ground; u and psi are through the water (DESIGN §4).
@@ -178,10 +180,10 @@ class Pipeline:
         """(N,) bool: targets own ship stands on for this tick (Rule 17(a)(i), DESIGN §5; the paper's "flexibly").
 
         A target in an open stand-on encounter (crossing stand-on, overtaken) is stood on until own ship may
-        act, TCPA ≤ t_act (``colregs.may_act``, the test the analysis judges by). The TCPA here is the one of
-        standing on (own velocity v_d, the reported target velocity), plus ``colregs.standon_guard_s``: the
-        estimate is noisy (±1-2 s at paper scale from own speed and heading ripple), and releasing on a low
-        estimate would turn own ship while the true TCPA is still above t_act.
+        act, time left ≤ t_act (``colregs.time_left_to_act`` and ``may_act``, the test the analysis judges by).
+        The time left here is the one of standing on (own velocity v_d, the reported target velocity), plus
+        ``colregs.standon_guard_s``: the estimate is noisy (±1-2 s at paper scale from own speed and heading
+        ripple), and releasing on a low estimate would turn own ship while the true one is still above t_act.
         Standing on is abandoned early (a deliberate, counted breach, Rule 2(b)) when it is dangerous: keeping
         v_d would bring the target within d1 = r_R + r_o (+ d1_extra) in ``colregs.standon_danger_s`` seconds
         or less (closed-form time to contact; a slow overtaker is within d1 long before its TCPA reaches
@@ -192,16 +194,49 @@ class Pipeline:
             return hold
         ccfg = self.method.colregs
         idx = np.flatnonzero(hold)
-        w = v_d[None, :] - targets.v[idx]  # v_A|B when standing on
-        ww = np.einsum("ij,ij->i", w, w)
-        tcpa = np.where(ww > 0.0, np.einsum("ij,ij->i", p_rel[idx], w) / np.where(ww > 0.0, ww, 1.0), np.inf)
-        act = colregs.may_act(tcpa + ccfg.standon_guard_s, ccfg)
         radius = np.broadcast_to(np.asarray(d1, dtype=float), (len(targets),))[idx]
+        left = colregs.time_left_to_act(p_rel[idx], v_d[None, :], targets.v[idx], radius, ccfg)  # own at v_d
+        act = colregs.may_act(left + ccfg.standon_guard_s, ccfg)
         danger = ~act & (time_to_collision(v_d[None], p_rel[idx], targets.v[idx], radius)[0] <= ccfg.standon_danger_s)
         self.encounters.release(targets.ids[idx[act]], t_us, "t_act")
         self.encounters.release(targets.ids[idx[danger]], t_us, "danger")
         hold[idx[act | danger]] = False
         return hold
+
+    def _select(self, v_d, obstacles, reachable: Reachable, candidate_filter, own: OwnState):
+        """Eq 15, refined by the transition check (``core.transition``) for targets in close quarters.
+
+        Returns the selection and the candidate filter it was taken with (for the hysteresis to reuse). When
+        no candidate passes the transition check, the plain selection stands (the check only refines)."""
+        near, way = self._transition(obstacles, own)
+        if way is not None:
+            both = way if candidate_filter is None else (lambda c: way(c) & candidate_filter(c))
+            sel = select_velocity(v_d, obstacles, reachable, both)
+            if not sel.boxed_in:
+                # a target whose way there v_d's would cross shaped v_R too (for the hysteresis and diagnostics)
+                active = np.asarray(sel.active, dtype=bool).copy()
+                active[near] |= way.blocking(v_d[None])[0]
+                return dataclasses.replace(sel, active=active), both
+        return select_velocity(v_d, obstacles, reachable, candidate_filter), candidate_filter
+
+    def _transition(self, obstacles, own: OwnState):
+        """Indices of the targets close enough for own ship's turn to matter and their TransitionCheck (None: none)."""
+        tcfg = self.method.tvo
+        horizon = tcfg.transition_horizon_s
+        if horizon <= 0.0 or obstacles.n == 0:
+            return None, None
+        p = np.asarray(obstacles.p_rel, dtype=float)
+        v_o = np.asarray(obstacles.v_o, dtype=float)
+        radius = np.asarray(obstacles.radius_sum, dtype=float)
+        # close quarters only: within one radius of the disc. Farther out the straight part of the check (the
+        # exact truncated cone) would overrule the obstacle polygon's chord and with it the expansion's choice of
+        # side (fig08_overtake_far, fig11's head-on changed sides), and the turn matters little there
+        near = np.hypot(p[:, 0], p[:, 1]) - radius < radius
+        if not near.any():
+            return None, None
+        return np.flatnonzero(near), TransitionCheck(p[near], v_o[near], radius[near], float(own.psi),
+                                                     math.hypot(own.vn, own.ve), self.boat.limits,
+                                                     tcfg.min_heading_speed_mps, tcfg.transition_step_s, horizon)
 
     @staticmethod
     def _v_d_free_but(v_d, obstacles, reachable: Reachable, skip: np.ndarray) -> bool:

@@ -1,0 +1,67 @@
+"""The transition check: own ship's turn to a candidate velocity, against nearby targets (core/transition.py)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from companion.config import load_boat
+from companion.core.transition import TransitionCheck, heading_swept, transition_paths
+
+LIMITS = load_boat("paper_usv").limits  # r_max 0.25 rad/s, yaw acc 0.08 rad/s^2, surge acc 0.3 m/s^2
+
+
+def _v(speed, deg):
+    return speed * np.array([[math.cos(math.radians(deg)), math.sin(math.radians(deg))]])
+
+
+def test_heading_swept_ramps_then_turns_at_the_rate_limit_and_stops_at_the_course():
+    a, r = LIMITS.max_yaw_acc_rps2, LIMITS.max_yaw_rate_rps
+    t_ramp = r / a
+    assert heading_swept(0.5 * t_ramp, 10.0, LIMITS) == pytest.approx(0.5 * a * (0.5 * t_ramp) ** 2)
+    assert heading_swept(t_ramp + 2.0, 10.0, LIMITS) == pytest.approx(0.5 * r * t_ramp + 2.0 * r)
+    assert heading_swept(100.0, 1.0, LIMITS) == pytest.approx(1.0)
+
+
+def test_no_turn_at_the_same_speed_is_the_straight_line():
+    c = _v(0.4, 30.0)
+    q, t = transition_paths(math.radians(30.0), 0.4, c, LIMITS, 0.15, 0.25, 5.0)
+    assert q.shape == (1, 20, 2) and t[-1] == pytest.approx(5.0)
+    assert q[0] == pytest.approx(t[:, None] * c[0])
+
+
+def test_a_turn_first_carries_own_ship_on_along_its_heading():
+    q, _ = transition_paths(0.0, 0.5, _v(0.5, 90.0), LIMITS, 0.15, 0.25, 2.0)
+    assert q[0, -1, 0] > 0.9 and q[0, -1, 1] < 0.2  # still mostly north after 2 s of a 90 deg turn to east
+    # below the heading speed the heading is held: the way there is along the current heading
+    q, _ = transition_paths(0.0, 0.5, _v(0.1, 90.0), LIMITS, 0.15, 0.25, 2.0)
+    assert np.all(np.abs(q[0, :, 1]) < 1e-12)
+
+
+def test_a_turn_across_a_close_target_is_rejected_though_the_velocity_itself_clears_it():
+    """The star's collision (seed 0, ~2114 s): own at 103 deg, 0.3 m/s, the target 8.3 m off on its port bow."""
+    psi0, u0 = math.radians(103.0), 0.30
+    p = 8.3 * np.array([[math.cos(math.radians(63.0)), math.sin(math.radians(63.0))]])
+    v_o = _v(0.42, 162.0)
+    radius = np.array([7.0])
+    allowed = TransitionCheck(p, v_o, radius, psi0, u0, LIMITS, 0.15, 0.25, 20.0)
+    back_to_route = _v(0.5, 20.0)
+    # taken at once it would pass 7.2 m off (outside R = 7): the obstacle allows it ...
+    t = 0.25 * np.arange(1, 81)
+    straight = p[0] + t[:, None] * (v_o[0] - back_to_route[0])
+    assert np.min(np.hypot(straight[:, 0], straight[:, 1])) > radius[0]
+    # ... but the 83 deg turn there sweeps across the target's bow
+    assert not allowed(back_to_route)[0]
+    # a target far away does not constrain any way there
+    far = TransitionCheck(p * 20.0, v_o, radius, psi0, u0, LIMITS, 0.15, 0.25, 20.0)
+    assert far(np.vstack([back_to_route, _v(0.5, 180.0), _v(0.0, 0.0)])).all()
+
+
+def test_keeping_the_current_velocity_is_judged_as_the_obstacle_judged_it():
+    """No transition, nothing to add: the current velocity passes even on a collision course (the obstacle's call,
+    chord and all); the check only adds what the way there adds."""
+    p = np.array([[10.0, 0.0]])
+    check = TransitionCheck(p, np.zeros((1, 2)), np.array([5.0]), 0.0, 0.5, LIMITS, 0.15, 0.25, 20.0)
+    assert check(_v(0.5, 0.0))[0] and check.blocking(_v(0.5, 0.0)).tolist() == [[False]]
