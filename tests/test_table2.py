@@ -1,8 +1,8 @@
 """Table 2 (Fig 12, the star scenario) at reduced scale, through companion.analysis.table2.
 
 The full run (100 encounters per method, all three methods) takes minutes and is a tool, not a test:
-``companion table2`` (numbers in the commit log / report). Here: the proposed method over >= 10
-encounters (two 600 s runs, ~1 min) must have no collision (the paper: 0 in 100) and meet the scenario's [expect] block, and the
+``companion table2`` (numbers in docs/results.md). Here: the proposed method over >= 10
+encounters (one 1200 s run, ~20 encounters, ~40 s) must have no collision (the paper: 0 in 100) and meet the scenario's [expect] block, and the
 tool must produce the paper-style table for all three methods on the same seeds.
 """
 
@@ -17,7 +17,7 @@ from sitl.scenario import load_scenario
 @pytest.mark.slow
 def test_tvo_has_no_collision_over_10_star_encounters():
     sc = load_scenario(table2_tool.SCENARIO)
-    res = table2_tool.run_table2(10, seed=sc.seed, methods=("tvo",))  # 2 runs; the full table is the tool
+    res = table2_tool.run_table2(10, seed=sc.seed, methods=("tvo",), duration_s=1200.0)  # the full table is the tool
     tvo = res["tvo"]
     assert tvo["n_encounters"] >= 10
     assert tvo["collisions"] == 0, tvo["encounters"]
