@@ -31,15 +31,6 @@ def heading_swept(t, dpsi_abs, limits: LimitsConfig) -> np.ndarray:
     return np.minimum(phi, dpsi_abs)
 
 
-def turn_time(dpsi_abs: float, limits: LimitsConfig) -> float:
-    """Time to turn through |Δψ| from a steady heading (the inverse of ``heading_swept``)."""
-    a, r = limits.max_yaw_acc_rps2, limits.max_yaw_rate_rps
-    t_ramp = r / a
-    if dpsi_abs <= 0.5 * r * t_ramp:
-        return float(np.sqrt(2.0 * dpsi_abs / a))
-    return float(t_ramp + (dpsi_abs - 0.5 * r * t_ramp) / r)
-
-
 def transition_paths(own_psi: float, own_speed: float, cands, limits: LimitsConfig, min_heading_speed: float,
                      dt_s: float, horizon_s: float) -> tuple[np.ndarray, np.ndarray]:
     """Own positions relative to now, (M, K, 2), at times (K,) dt, 2 dt, ..., for each candidate velocity (M, 2).
@@ -80,23 +71,18 @@ class TransitionCheck:
         self.min_heading_speed, self.dt_s, self.horizon_s = min_heading_speed, dt_s, horizon_s
         now = np.hypot(self.p_rel[:, 0], self.p_rel[:, 1])
         self.keep = np.minimum(np.asarray(radius, dtype=float).reshape(-1), now * (1.0 - 1e-6))
-
-    def _min_dist2_of(self, cands) -> np.ndarray:
-        """(M, N) smallest squared distance to each target on the way to each candidate."""
-        c = np.asarray(cands, dtype=float).reshape(-1, 2)
-        q, t = transition_paths(self.own_psi, self.own_speed, c, self.limits, self.min_heading_speed, self.dt_s,
-                                self.horizon_s)
-        tgt = self.p_rel[None, :, :] + t[:, None, None] * self.v_o[None, :, :]  # (K, N, 2)
-        return _min_dist2(tgt, q)
+        # the step times and the targets' tracks over the horizon are the same for every candidate
+        k = max(1, int(np.ceil(horizon_s / dt_s)))
+        self.t = dt_s * np.arange(1, k + 1)
+        self.tgt = self.p_rel[None, :, :] + self.t[:, None, None] * self.v_o[None, :, :]  # (K, N, 2)
 
     def blocking(self, cands) -> np.ndarray:
         """(M, N) bool: target j comes too close on the way to candidate i, closer than the candidate itself would."""
         c = np.asarray(cands, dtype=float).reshape(-1, 2)
-        way = self._min_dist2_of(c)
-        k = max(1, int(np.ceil(self.horizon_s / self.dt_s)))
-        t = self.dt_s * np.arange(1, k + 1)
-        tgt = self.p_rel[None, :, :] + t[:, None, None] * self.v_o[None, :, :]
-        at_once = _min_dist2(tgt, t[None, :, None] * c[:, None, :])
+        q, _ = transition_paths(self.own_psi, self.own_speed, c, self.limits, self.min_heading_speed, self.dt_s,
+                                self.horizon_s)
+        way = _min_dist2(self.tgt, q)
+        at_once = _min_dist2(self.tgt, self.t[None, :, None] * c[:, None, :])
         return (way < (self.keep * self.keep)[None, :]) & (way < at_once)
 
     def __call__(self, cands) -> np.ndarray:
