@@ -6,10 +6,8 @@ Nothing here drives the boat; the loop (`companion.daemon.Daemon`) feeds it.
 
 from __future__ import annotations
 
-import json
 import logging
 import math
-import time
 from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -19,6 +17,7 @@ import numpy as np
 
 from companion.core.types import US, Diagnostics
 from companion.failsafe import ENGAGED, State
+from companion.jsonl import JsonlWriter
 
 if TYPE_CHECKING:
     from companion.daemon import Daemon
@@ -243,9 +242,8 @@ class DecisionLog:
     ``mu``, ``enc``. Flushed about once a second of wall time; a killed daemon leaves whole lines."""
 
     def __init__(self, path, daemon: Daemon):
-        self.f = open(path, "w", buffering=1 << 16)  # noqa: SIM115 - closed by close()
+        self.out = JsonlWriter(path)
         self.daemon = daemon
-        self._flush_wall = time.monotonic()
 
     def __call__(self, kind: str, t_us: int, rec: Any) -> None:
         if kind != "decision":
@@ -262,11 +260,7 @@ class DecisionLog:
                "boxed": bool(d.boxed_in), "goal": bool(d.goal_reached),
                "ids": [int(i) for i in d.target_ids.tolist()], "mu": [float(m) for m in d.mu_comp.tolist()],
                "enc": list(d.encounter)}
-        self.f.write(json.dumps(row) + "\n")
-        now = time.monotonic()
-        if now - self._flush_wall >= 1.0:
-            self._flush_wall = now
-            self.f.flush()
+        self.out.write(row)
 
     def close(self) -> None:
-        self.f.close()
+        self.out.close()

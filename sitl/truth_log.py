@@ -9,48 +9,24 @@ a killed vehicle leaves whole lines (a torn last line is skipped on reading).
 
 from __future__ import annotations
 
-import json
-import time
 from pathlib import Path
 
+from companion.jsonl import JsonlWriter, read_jsonl
 
-class TruthRecorder:
+__all__ = ["TruthRecorder", "read_jsonl", "read_truth"]
+
+
+class TruthRecorder(JsonlWriter):
+    """The vehicle's truth record: a header line (``start``), then one row per ``log_dt_s`` (``write``)."""
+
     def __init__(self, path: str | Path):
-        self.f = open(path, "w", buffering=1 << 16)  # noqa: SIM115 - closed by close()
+        super().__init__(path)
         self.log_dt_s = 0.5
-        self._flush_wall = time.monotonic()
 
     def start(self, header: dict, t0_ap: float) -> None:
         self.log_dt_s = float(header.get("log_dt_s", self.log_dt_s))
-        self.f.write(json.dumps({"header": header, "t0_ap": t0_ap}) + "\n")
-        self.f.flush()
-
-    def write(self, row: dict) -> None:
-        self.f.write(json.dumps(row) + "\n")
-        now = time.monotonic()
-        if now - self._flush_wall >= 1.0:
-            self._flush_wall = now
-            self.f.flush()
-
-    def close(self) -> None:
-        if not self.f.closed:
-            self.f.close()
-
-
-def read_jsonl(path: str | Path) -> list[dict]:
-    """Every whole JSON line of ``path`` (a torn or empty line is skipped)."""
-    out = []
-    p = Path(path)
-    if not p.exists():
-        return out
-    for line in p.read_text().splitlines():
-        if not line.strip():
-            continue
-        try:
-            out.append(json.loads(line))
-        except ValueError:
-            continue
-    return out
+        self.write({"header": header, "t0_ap": t0_ap})
+        self.flush()
 
 
 def read_truth(path: str | Path) -> tuple[dict, float, list[dict]]:
