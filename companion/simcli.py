@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from pathlib import Path
 
@@ -89,12 +88,7 @@ def main(argv: list[str] | None = None) -> int:
     out["collisions"] = total["collisions"]
     out["violations"] = total["violations"]
     if args.json:
-        text = json.dumps(out, indent=2, default=float)
-        if args.json == "-":
-            print(text)
-        else:
-            Path(args.json).parent.mkdir(parents=True, exist_ok=True)
-            Path(args.json).write_text(text)
+        report.write_json(args.json, out)
     if args.plot:
         from companion.analysis.plots import timeseries_figure, trajectory_figure
 

@@ -5,8 +5,10 @@ All functions return strings (no printing) built from :mod:`companion.analysis.m
 
 from __future__ import annotations
 
+import json
 import math
 from collections.abc import Mapping
+from pathlib import Path
 
 from companion.analysis.metrics import RunMetrics, success_pct
 
@@ -154,3 +156,13 @@ def table2(rows: Mapping[str, Mapping | RunMetrics]) -> str:
 
 
 __all__ = ["METHOD_LABELS", "encounter_table", "summary", "table2"]
+
+
+def write_json(target: str, data) -> None:
+    """``--json FILE``: write ``data`` indented (numpy scalars as floats) to FILE, its folder made, or '-' for stdout."""
+    text = json.dumps(data, indent=2, default=float)
+    if target == "-":
+        print(text)
+    else:
+        Path(target).parent.mkdir(parents=True, exist_ok=True)
+        Path(target).write_text(text)

@@ -21,11 +21,9 @@ least ten violations (the paper's VO had 4 and 18 in 100); the tool says whether
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
-from pathlib import Path
 
 SCENARIO = "fig12_star"
 METHODS = ("vo", "vo-colregs", "tvo")  # the paper's row order
@@ -146,12 +144,9 @@ def main(argv: list[str] | None = None) -> int:
         slim = {m: {k: v for k, v in d.items() if k != "encounters"} | {"encounter_list": d["encounters"]}
                 for m, d in res.items() if m != "meta"}
         slim["meta"] = res["meta"]
-        text = json.dumps(slim, indent=2, default=float)
-        if args.json == "-":
-            print(text)
-        else:
-            Path(args.json).parent.mkdir(parents=True, exist_ok=True)
-            Path(args.json).write_text(text)
+        from companion.analysis.report import write_json
+
+        write_json(args.json, slim)
     return 0
 
 
