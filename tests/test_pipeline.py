@@ -208,3 +208,35 @@ def test_stand_on_does_not_stop_avoiding_a_give_way_target():
     d = pipe.step(_own(0), both).diagnostics
     assert d.encounter == ("crossing_stand_on", "head_on")
     assert d.v_r != pytest.approx(d.v_d) and d.active[1]
+
+
+def _sector(deg):
+    return dataclasses.replace(METHOD, tvo=dataclasses.replace(METHOD.tvo, sector_deg=deg))
+
+
+def test_stopped_with_the_route_astern_pivots_instead_of_holding_the_heading():
+    """±90° sector, v_d dead astern: Eq 15 inside the sector is a crawl; the heading must still come round.
+
+    Holding the heading there (DESIGN §4 as written) never turns the sector, so own ship stays put."""
+    pipe = Pipeline(_sector(90.0), BOAT, _route())
+    tick = pipe.step(_own(0, psi=-math.pi / 2, speed=0.0), TargetSet.empty())
+    assert tick.u_c < METHOD.tvo.min_heading_speed_mps  # the sector allows only a crawl
+    assert tick.psi_c == pytest.approx(math.pi / 2, abs=1e-6)  # ... while turning to the route (east)
+    assert abs(tick.command.left - tick.command.right) > 0.1  # differential thrust: a turn on the spot
+
+
+def test_stopped_with_the_route_ahead_holds_the_heading():
+    """v_d inside the sector: a small v_R is a deliberate wait, its meaningless direction is not followed."""
+    pipe = Pipeline(_sector(90.0), BOAT, _route())
+    # a target crossing ahead from port at 0.4 m/s: Eq 15's answer is a crawl on the route (0.08 m/s)
+    tgt = TargetSet.of([257000001], [[6.0, 6.0]], [[-0.4, 0.0]], [2.0])
+    tick = pipe.step(_own(0, psi=math.pi / 2 + 0.3, speed=0.1), tgt)
+    assert tick.u_c < METHOD.tvo.min_heading_speed_mps
+    assert tick.psi_c == pytest.approx(math.pi / 2 + 0.3, abs=1e-9)
+
+
+def test_whole_disc_sector_takes_the_route_astern_directly():
+    pipe = Pipeline(_sector(180.0), BOAT, _route())
+    tick = pipe.step(_own(0, psi=-math.pi / 2, speed=0.0), TargetSet.empty())
+    assert tick.u_c == pytest.approx(METHOD.guidance.u_d_mps)
+    assert tick.psi_c == pytest.approx(math.pi / 2, abs=1e-6)

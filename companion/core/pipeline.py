@@ -142,6 +142,7 @@ class Pipeline:
         # Rule 17, flexibly obeyed (tvo only): targets own ship stands on for keep v_R = v_d where they alone
         # would move it; otherwise (v_d must move anyway) every obstacle counts.
         stand_on = self._stand_on(v_d, p_rel, targets, d1, own.t_us) if self.mode == "tvo" else None
+        used_filter = candidate_filter  # the filter v_R was selected with (the transition check may add to it)
         if stand_on is not None and stand_on.any() and self._v_d_free_but(v_d, obstacles, reachable, stand_on):
             sel = Selection(v_r=v_d.copy(), active=np.zeros(len(targets), dtype=bool), boxed_in=False,
                             candidates=1, ttc=math.inf)
@@ -153,8 +154,11 @@ class Pipeline:
         # Eq 22: v_R is over ground; u and psi are through the water (DESIGN §4).
         v_w = v_r - self.current_estimate
         u_c = float(np.hypot(v_w[0], v_w[1]))
-        # Below a small speed the direction of v_w means nothing: hold the heading.
-        psi_c = float(own.psi) if u_c < cfg.tvo.min_heading_speed_mps else float(np.arctan2(v_w[1], v_w[0]))
+        # Below a small speed the direction of v_w means nothing: hold the heading, or pivot (see _pivot).
+        if u_c < cfg.tvo.min_heading_speed_mps:
+            psi_c = self._pivot(v_d, obstacles, reachable, used_filter)
+        else:
+            psi_c = float(np.arctan2(v_w[1], v_w[0]))
         psi_c = float(wrap_angle(psi_c))
 
         diag = Diagnostics(
@@ -237,6 +241,28 @@ class Pipeline:
         return np.flatnonzero(near), TransitionCheck(p[near], v_o[near], radius[near], float(own.psi),
                                                      math.hypot(own.vn, own.ve), self.boat.limits,
                                                      tcfg.min_heading_speed_mps, tcfg.transition_step_s, horizon)
+
+    def _pivot(self, v_d, obstacles, reachable: Reachable, candidate_filter) -> float:
+        """Course to turn to while (nearly) stopped: the heading, unless v_d is out of the reachable sector.
+
+        With v_d abaft the sector (±``tvo.sector_deg`` about the heading) and the sector's edge blocked, Eq 15's
+        nearest free velocity is a crawl, its course is held, so the sector never turns: own ship stays parked
+        where the targets' straight-line prediction says it is safe (star, seed 0: 40 s stopped 1-2 m from a
+        passing target, which then turned at its waypoint onto own ship). A boat on two thrusters can turn on
+        the spot, so it turns toward the course of the free velocity nearest v_d over the whole disc (the
+        same obstacles and filter) while it crawls; once the heading is round, the sector holds way again.
+        """
+        heading = float(reachable.heading)
+        if reachable.sector_half_width >= math.pi or math.hypot(v_d[0], v_d[1]) < 1e-9:
+            return heading
+        if abs(wrap_angle(math.atan2(v_d[1], v_d[0]) - heading)) <= reachable.sector_half_width:
+            return heading
+        disc = dataclasses.replace(reachable, sector_half_width=math.pi)
+        sel = select_velocity(v_d, obstacles, disc, candidate_filter)
+        v = np.asarray(sel.v_r, dtype=float) - self.current_estimate
+        if sel.boxed_in or math.hypot(v[0], v[1]) < self.method.tvo.min_heading_speed_mps:
+            return heading
+        return float(math.atan2(v[1], v[0]))
 
     @staticmethod
     def _v_d_free_but(v_d, obstacles, reachable: Reachable, skip: np.ndarray) -> bool:
