@@ -65,3 +65,22 @@ def test_keeping_the_current_velocity_is_judged_as_the_obstacle_judged_it():
     p = np.array([[10.0, 0.0]])
     check = TransitionCheck(p, np.zeros((1, 2)), np.array([5.0]), 0.0, 0.5, LIMITS, 0.15, 0.25, 20.0)
     assert check(_v(0.5, 0.0))[0] and check.blocking(_v(0.5, 0.0)).tolist() == [[False]]
+
+
+def test_reach_blocks_waiting_beside_a_close_target_and_keeps_an_escape():
+    """The star's remaining collision (seed 2, ~2710 s): own stopped, the target passing 2 m off its
+    port quarter at 0.6 m/s, then turning onto it. Straight-line motion says waiting is free; the target's
+    reach (anywhere within |v_o| t had it turned at once) says it is not, while running ahead still is."""
+    psi0 = math.radians(-72.0)
+    p = 9.5 * np.array([[math.cos(math.radians(-72.0 + 240.0)), math.sin(math.radians(-72.0 + 240.0))]])
+    v_o = _v(0.6, -54.0)
+    radius = np.array([8.0])  # r_R + r_o + margin = 2 + 5.5 + 0.5
+    wait, ahead = _v(0.0, 0.0), _v(0.95, -72.0)
+    plain = TransitionCheck(p, v_o, radius, psi0, 0.0, LIMITS, 0.15, 0.25, 20.0)
+    assert plain(np.vstack([wait, ahead])).tolist() == [True, True]
+    reach = TransitionCheck(p, v_o, radius, psi0, 0.0, LIMITS, 0.15, 0.25, 20.0, reach_s=8.0, reach_slack_m=1.0,
+                            u_max=0.95)
+    assert reach(np.vstack([wait, ahead])).tolist() == [False, True]
+    # a target that cannot reach own ship's disc within the horizon adds nothing
+    far = TransitionCheck(p * 3.0, v_o, radius, psi0, 0.0, LIMITS, 0.15, 0.25, 20.0, reach_s=8.0, u_max=0.95)
+    assert far(np.vstack([wait, ahead])).all()

@@ -240,7 +240,9 @@ class Pipeline:
             return None, None
         return np.flatnonzero(near), TransitionCheck(p[near], v_o[near], radius[near], float(own.psi),
                                                      math.hypot(own.vn, own.ve), self.boat.limits,
-                                                     tcfg.min_heading_speed_mps, tcfg.transition_step_s, horizon)
+                                                     tcfg.min_heading_speed_mps, tcfg.transition_step_s, horizon,
+                                                     tcfg.reach_horizon_s, tcfg.reach_slack_m,
+                                                     self.boat.limits.top_speed_mps)
 
     def _pivot(self, v_d, obstacles, reachable: Reachable, candidate_filter) -> float:
         """Course to turn to while (nearly) stopped: the heading, unless v_d is out of the reachable sector.

@@ -9,7 +9,12 @@ along its transition: own ship turns the short way (the heading controller does)
 acceleration and yaw-rate limits, changes speed at its surge-acceleration limit, and then holds the
 candidate; each nearby target moves on at its reported velocity. A candidate fails when that path comes
 closer to a target than r_R + r_o + margin (or than it is now, when it is already closer) and closer than
-the candidate taken at once would. The pipeline applies this only to targets in close quarters (within
+the candidate taken at once would. A candidate below ``min_heading_speed`` (waiting: a crawl with the heading
+held) must also keep out of each close target's reach, the disc it could cover in ``tvo.reach_horizon_s`` had
+it turned at once, by as much as the best escape at top speed would (less ``tvo.reach_slack_m``; at most by
+the radius): the straight-line prediction calls waiting beside a passing target free, and on the
+star both targets that hit a waiting own ship turned at their apexes 1-2 m from it (docs/results.md). A boat
+with way on is left to the rest of the check. The pipeline applies this only to targets in close quarters (within
 one such radius of their disc), and falls back to the plain selection when no candidate passes, so it
 refines the TVO's answer and never leaves own ship without one. All three modes use it (it is part of
 the selection, not of the expansion or COLREGS).
@@ -64,7 +69,8 @@ class TransitionCheck:
     """
 
     def __init__(self, p_rel, v_o, radius, own_psi: float, own_speed: float, limits: LimitsConfig,
-                 min_heading_speed: float, dt_s: float, horizon_s: float):
+                 min_heading_speed: float, dt_s: float, horizon_s: float, reach_s: float = 0.0,
+                 reach_slack_m: float = 1.0, u_max: float = 0.0):
         self.p_rel = np.asarray(p_rel, dtype=float).reshape(-1, 2)
         self.v_o = np.asarray(v_o, dtype=float).reshape(-1, 2)
         self.own_psi, self.own_speed, self.limits = float(own_psi), float(own_speed), limits
@@ -75,6 +81,23 @@ class TransitionCheck:
         k = max(1, int(np.ceil(horizon_s / dt_s)))
         self.t = dt_s * np.arange(1, k + 1)
         self.tgt = self.p_rel[None, :, :] + self.t[:, None, None] * self.v_o[None, :, :]  # (K, N, 2)
+        # reach (waiting candidates only): target j could be anywhere within |v_o| t of where it is now, had it
+        # turned at once; keep out of it as far as the best of a fan of escapes at top speed does, less the slack
+        self.reach_k = int(np.count_nonzero(self.t <= reach_s + 1e-9)) if reach_s > 0.0 else 0
+        if self.reach_k:
+            self.reach_r = self.t[: self.reach_k, None] * np.hypot(self.v_o[:, 0], self.v_o[:, 1])[None, :]  # (Kr, N)
+            fan = np.linspace(-np.pi, np.pi, 36, endpoint=False) + own_psi
+            esc = u_max * np.stack([np.cos(fan), np.sin(fan)], axis=1)
+            best = np.max(self._reach_clearance(esc), axis=0)  # (N,) the best escape's clearance
+            self.reach_keep = np.minimum(np.asarray(radius, dtype=float).reshape(-1), best - reach_slack_m)
+
+    def _reach_clearance(self, cands) -> np.ndarray:
+        """(M, N) smallest distance minus target reach over the reach horizon on the way to each candidate."""
+        q, _ = transition_paths(self.own_psi, self.own_speed, cands, self.limits, self.min_heading_speed, self.dt_s,
+                                self.t[self.reach_k - 1])
+        q = q[:, : self.reach_k]
+        d = q[:, :, None, :] - self.p_rel[None, None, :, :]  # (M, Kr, N, 2)
+        return np.min(np.hypot(d[..., 0], d[..., 1]) - self.reach_r[None], axis=1)
 
     def blocking(self, cands) -> np.ndarray:
         """(M, N) bool: target j comes too close on the way to candidate i, closer than the candidate itself would."""
@@ -83,7 +106,12 @@ class TransitionCheck:
                                 self.horizon_s)
         way = _min_dist2(self.tgt, q)
         at_once = _min_dist2(self.tgt, self.t[None, :, None] * c[:, None, :])
-        return (way < (self.keep * self.keep)[None, :]) & (way < at_once)
+        blocked = (way < (self.keep * self.keep)[None, :]) & (way < at_once)
+        if self.reach_k:  # waiting (a crawl, heading held) where a close target could reach own ship by turning
+            wait = np.hypot(c[:, 0], c[:, 1]) < self.min_heading_speed
+            if wait.any():
+                blocked[wait] |= self._reach_clearance(c[wait]) < self.reach_keep[None, :]
+        return blocked
 
     def __call__(self, cands) -> np.ndarray:
         return ~np.any(self.blocking(cands), axis=1)
