@@ -71,8 +71,9 @@ class TVOConfig:
     # speed change at the boat's limits) over this horizon (0: off), sampled at this step
     transition_horizon_s: float = _p("s", 0.0, default=0.0)
     transition_step_s: float = _p("s", 0.0, lo_open=True, default=0.25)
-    # reach (ours, core/transition.py): in close quarters also keep out of what each target could reach by
-    # turning at once, its speed times t, for this long (0: off), as far as the best escape allows less this slack
+    # reach (ours, core/transition.py): in close quarters a waiting candidate (below min_heading_speed) must also
+    # keep out of what each target could reach by turning at once, its speed times t, for this long (0: off), as
+    # far as the best top-speed escape does less this slack
     reach_horizon_s: float = _p("s", 0.0, default=0.0)
     reach_slack_m: float = _p("m", 0.0, default=1.0)
 

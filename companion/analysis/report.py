@@ -155,7 +155,7 @@ def table2(rows: Mapping[str, Mapping | RunMetrics]) -> str:
     return _table(headers, body, right={1, 2, 3, 4})
 
 
-__all__ = ["METHOD_LABELS", "encounter_table", "summary", "table2"]
+__all__ = ["METHOD_LABELS", "encounter_table", "summary", "table2", "write_json"]
 
 
 def write_json(target: str, data) -> None:

@@ -88,15 +88,13 @@ class TransitionCheck:
             self.reach_r = self.t[: self.reach_k, None] * np.hypot(self.v_o[:, 0], self.v_o[:, 1])[None, :]  # (Kr, N)
             fan = np.linspace(-np.pi, np.pi, 36, endpoint=False) + own_psi
             esc = u_max * np.stack([np.cos(fan), np.sin(fan)], axis=1)
-            best = np.max(self._reach_clearance(esc), axis=0)  # (N,) the best escape's clearance
+            q_esc, _ = transition_paths(self.own_psi, self.own_speed, esc, limits, min_heading_speed, dt_s, horizon_s)
+            best = np.max(self._reach_clearance(q_esc), axis=0)  # (N,) the best escape's clearance
             self.reach_keep = np.minimum(np.asarray(radius, dtype=float).reshape(-1), best - reach_slack_m)
 
-    def _reach_clearance(self, cands) -> np.ndarray:
-        """(M, N) smallest distance minus target reach over the reach horizon on the way to each candidate."""
-        q, _ = transition_paths(self.own_psi, self.own_speed, cands, self.limits, self.min_heading_speed, self.dt_s,
-                                self.t[self.reach_k - 1])
-        q = q[:, : self.reach_k]
-        d = q[:, :, None, :] - self.p_rel[None, None, :, :]  # (M, Kr, N, 2)
+    def _reach_clearance(self, q) -> np.ndarray:
+        """(M, N) smallest distance minus target reach over the reach horizon along own paths q (M, K, 2)."""
+        d = q[:, : self.reach_k, None, :] - self.p_rel[None, None, :, :]  # (M, Kr, N, 2)
         return np.min(np.hypot(d[..., 0], d[..., 1]) - self.reach_r[None], axis=1)
 
     def blocking(self, cands) -> np.ndarray:
@@ -110,7 +108,7 @@ class TransitionCheck:
         if self.reach_k:  # waiting (a crawl, heading held) where a close target could reach own ship by turning
             wait = np.hypot(c[:, 0], c[:, 1]) < self.min_heading_speed
             if wait.any():
-                blocked[wait] |= self._reach_clearance(c[wait]) < self.reach_keep[None, :]
+                blocked[wait] |= self._reach_clearance(q[wait]) < self.reach_keep[None, :]
         return blocked
 
     def __call__(self, cands) -> np.ndarray:
