@@ -22,7 +22,6 @@ from __future__ import annotations
 import json
 import math
 import os
-import shutil
 import signal
 import socket
 import subprocess
@@ -45,27 +44,7 @@ GOAL = (600.0, 0.0)
 R_SUM = 2.0 + 0.5 * math.hypot(15.0, 6.0)  # own radius + the ship's hull radius (dims 10/5/3/3)
 
 
-def _pipeline_works() -> str | None:
-    """None when core.pipeline can decide; else why not (the lead is finishing it)."""
-    try:
-        from companion.config import load_boat, load_method
-        from companion.core.guidance import Route
-        from companion.core.pipeline import Pipeline
-        from companion.core.types import OwnState, TargetSet
-
-        p = Pipeline(load_method("default"), load_boat("otter"), Route([[0.0, 0.0], [600.0, 0.0]]))
-        ts = TargetSet.of([MMSI], [SHIP0], [SHIP_V], [10.0])
-        p.step(OwnState(t_us=0, x=0.0, y=0.0, vn=2.0, ve=0.0, psi=0.0, r=0.0, pos_t_us=0, att_t_us=0), ts)
-    except Exception as exc:  # noqa: BLE001
-        return f"{type(exc).__name__}: {exc}"
-    return None
-
-
-_BROKEN = _pipeline_works()
-pytestmark = [
-    pytest.mark.skipif(shutil.which("sitl") is None, reason="`sitl` console script not installed"),
-    pytest.mark.skipif(_BROKEN is not None, reason=f"core.pipeline not working yet: {_BROKEN}"),
-]
+pytestmark = pytest.mark.interop  # the `sitl` console script must be installed: a missing one fails
 
 
 def free_udp_port() -> int:

@@ -51,8 +51,9 @@ def test_head_on_target_gives_a_starboard_decision_with_diagnostics():
     assert d.tcpa[0] > 0.0 and d.dcpa[0] == pytest.approx(0.0, abs=1e-9)
     assert d.active.tolist() == [True]
     assert d.encounter == ("head_on",)
-    # starboard = clockwise = heading larger than the route's 90 deg (or slowing on the route)
-    assert tick.psi_c > math.pi / 2 + 1e-3 or tick.u_c < METHOD.guidance.u_d_mps
+    # starboard = clockwise = commanded heading larger than the route's 90 deg (east), by a clear margin;
+    # slowing alone, or a port turn with slowing, fails
+    assert math.pi / 2 + math.radians(5.0) < tick.psi_c < math.pi
 
 
 def test_avoidance_runs_at_its_own_rate():

@@ -25,7 +25,10 @@ def test_tvo_has_no_collision_over_10_star_encounters():
     runs = res["meta"]["runs_per_method"]
     if sc.expect.min_encounters is not None:  # the scenario's own [expect], per run
         assert tvo["n_encounters"] >= sc.expect.min_encounters * runs
-    assert res["meta"]["speed_x_real_time"] > 0
+    # every run simulated its whole 1200 s, and the reported speed is that over the runs' wall time
+    meta = res["meta"]
+    assert meta["sim_time_s"] == pytest.approx(1200.0 * runs, abs=1.0)
+    assert meta["speed_x_real_time"] == pytest.approx(meta["sim_time_s"] / meta["run_wall_time_s"])
 
 
 def test_tool_prints_the_paper_table_for_all_three_methods(capsys):
