@@ -1,7 +1,14 @@
 """Benchmarks (`companion bench`): timings are reported, never asserted in tests (DESIGN §9).
 
-``bench_avoidance`` times one full ``avoid()`` step (risk -> expansion -> selection) for N targets,
-all placed within reach κ·(U_max + |v_o|) so that none is pruned.
+What is timed is what runs:
+
+- ``decide``: ``Pipeline.decide`` as the daemon and the simulator call it at the avoidance rate (guidance, risk,
+  COLREGS book, stand-on, obstacles, the selection with the transition check and the side hysteresis, the
+  pivot), default method on the otter profile, tvo mode. Each episode is a fresh random scene followed for
+  ``EPISODE_TICKS`` decisions (targets and own ship move on, so the encounter book and the hysteresis memory
+  are live). ``close``: two of the targets start in close quarters (within one radius of their disc, where the
+  transition check runs); ``far``: every target within reach κ·(U_max + |v_o|) but none in close quarters.
+- ``selection``: the bare Eq 15 selection (``select_velocity`` without a filter) on the same scenes' obstacles.
 """
 
 from __future__ import annotations
@@ -14,51 +21,98 @@ import time
 
 import numpy as np
 
-from companion.config import load_method
-from companion.core.tvo import avoid
-from companion.core.types import TargetSet
+from companion.config import load_boat, load_method
+from companion.core.guidance import Route
+from companion.core.pipeline import Pipeline
+from companion.core.risk import assess, d1_d2
+from companion.core.selection import Reachable, select_velocity
+from companion.core.tvo import expanded_obstacles
+from companion.core.types import OwnState, TargetSet
 
 CORE_SIZES = (1, 10, 100, 1000)
+EPISODE_TICKS = 10
+OWN_SPEED = 2.0  # m/s, north
 
 
-def _scene(n_targets, rng, cfg, u_max):
-    """N targets at 5-10 m/s on random courses, each within κ·(U_max + |v_o|) of own ship (none pruned)."""
+def _scene(n_targets, rng, cfg, u_max, r_own, close):
+    """N targets at 5-10 m/s on random courses within κ·(U_max + |v_o|); ``close``: the first two in close quarters."""
     kappa = cfg.tvo.kappa_s
     speed = rng.uniform(5.0, 10.0, n_targets)
+    radius = rng.uniform(5.0, 20.0, n_targets)
+    r_sum = r_own + radius + cfg.tvo.margin_m
     reach = kappa * (u_max + speed)
-    rng_m = rng.uniform(0.15, 0.9, n_targets) * reach
+    rng_m = np.maximum(rng.uniform(0.15, 0.9, n_targets) * reach, 2.05 * r_sum)  # outside close quarters
+    if close:
+        k = min(2, n_targets)
+        rng_m[:k] = r_sum[:k] * rng.uniform(1.2, 1.9, k)  # |p| − R < R: the transition check applies
+        speed[:k] = rng.uniform(0.5, 3.0, k)
     brg = rng.uniform(-math.pi, math.pi, n_targets)
     p = np.stack([rng_m * np.cos(brg), rng_m * np.sin(brg)], axis=1)
     course = rng.uniform(-math.pi, math.pi, n_targets)
     v = speed[:, None] * np.stack([np.cos(course), np.sin(course)], axis=1)
-    return TargetSet.of(np.arange(n_targets), p, v, rng.uniform(5.0, 20.0, n_targets))
+    return p, v, radius
 
 
-def bench_avoidance(n_targets: int, ticks: int = 200, seed: int = 0, method: str = "default") -> dict:
-    """Median/p99 wall time of ``avoid()`` in µs for ``n_targets`` over ``ticks`` random scenes."""
-    cfg = load_method(method)
-    rng = np.random.default_rng(seed)
-    u_max = 3.0
-    scenes = [_scene(n_targets, rng, cfg, u_max) for _ in range(max(ticks, 1))]
-    own_v = np.array([2.0, 0.0])
-    times, cands, boxed = [], [], []
-    avoid(np.zeros(2), own_v, 0.0, 1.5, scenes[0], own_v, cfg, u_max, "tvo")  # warm-up
-    for tg in scenes:
-        t0 = time.perf_counter_ns()
-        res = avoid(np.zeros(2), own_v, 0.0, 1.5, tg, own_v, cfg, u_max, "tvo")
-        times.append(time.perf_counter_ns() - t0)
-        cands.append(res.selection.candidates)
-        boxed.append(res.selection.boxed_in)
-    us = np.array(times) / 1e3
+def _stats(us, cands, extra=None) -> dict:
     med = float(np.median(us))
-    return {
-        "targets": int(n_targets),
-        "median_us": round(med, 1),
-        "p99_us": round(float(np.percentile(us, 99)), 1),
-        "us_per_target": round(med / max(n_targets, 1), 2),
-        "candidates": int(np.median(cands)),
-        "boxed_in_frac": round(float(np.mean(boxed)), 3),  # scenes with no free reachable velocity
-    }
+    out = {"median_us": round(med, 1), "p99_us": round(float(np.percentile(us, 99)), 1),
+           "candidates": int(np.median(cands))}
+    out.update(extra or {})
+    return out
+
+
+def bench_decide(n_targets: int, ticks: int = 200, seed: int = 0, close: bool = True, method: str = "default",
+                 boat: str = "otter") -> dict:
+    """Median/p99 wall time of ``Pipeline.decide`` in µs (tvo mode) over ``ticks`` decisions, and of the bare
+    selection on the same scenes."""
+    cfg, prof = load_method(method), load_boat(boat)
+    u_max, r_own = prof.limits.top_speed_mps, prof.hull.radius_m
+    period_us = max(1, round(1e6 / cfg.control.avoidance_rate_hz))
+    dt = period_us / 1e6
+    rng = np.random.default_rng(seed)
+    route = Route([[0.0, 0.0], [1e5, 0.0]])
+    ids = np.arange(n_targets)
+    decide_ns, sel_ns, cands, boxed, near = [], [], [], [], []
+    episodes = max(1, math.ceil(ticks / EPISODE_TICKS))
+    warm = Pipeline(cfg, prof, route)
+    for e in range(episodes + 1):  # episode 0 warms up and is not timed
+        p, v, radius = _scene(n_targets, rng, cfg, u_max, r_own, close)
+        pl = warm if e == 0 else Pipeline(cfg, prof, route)
+        for k in range(EPISODE_TICKS if e else 2):
+            t_us = (e * EPISODE_TICKS + k) * period_us
+            own_x = OWN_SPEED * k * dt
+            own = OwnState(t_us=t_us, x=own_x, y=0.0, vn=OWN_SPEED, ve=0.0, psi=0.0, pos_t_us=t_us, att_t_us=t_us)
+            tg = TargetSet.of(ids, p + k * dt * v, v, radius)
+            t0 = time.perf_counter_ns()
+            d = pl.decide(own, tg)
+            t1 = time.perf_counter_ns()
+            if not e:
+                continue
+            decide_ns.append(t1 - t0)
+            cands.append(d.diagnostics.candidates)
+            boxed.append(d.diagnostics.boxed_in)
+            rel = tg.p - [own_x, 0.0]
+            r_sum = r_own + radius + cfg.tvo.margin_m
+            near.append(bool(np.any(np.hypot(rel[:, 0], rel[:, 1]) - r_sum < r_sum)))
+            if k == 0:  # the bare selection on this scene's obstacles (plain Eq 15, no filter)
+                d1, d2 = d1_d2(r_own, radius, cfg.risk)
+                risk = assess(rel, np.array([OWN_SPEED, 0.0]) - v, d1, d2, cfg.risk)
+                obs = expanded_obstacles(rel, v, r_sum, risk.mu_comp, risk.chi, risk.v_rel_norm, cfg.tvo, u_max)
+                reach = Reachable(u_max=u_max, heading=0.0, sector_half_width=cfg.tvo.sector)
+                v_d = np.asarray(d.diagnostics.v_d)
+                s0 = time.perf_counter_ns()
+                sel = select_velocity(v_d, obs, reach)
+                sel_ns.append((time.perf_counter_ns() - s0, sel.candidates))
+    us = np.array(decide_ns[:ticks]) / 1e3
+    row = {"targets": int(n_targets), "scene": "close" if close else "far"}
+    row.update(_stats(us, cands[:ticks], {
+        "us_per_target": round(float(np.median(us)) / max(n_targets, 1), 2),
+        "boxed_in_frac": round(float(np.mean(boxed[:ticks])), 3),
+        "close_quarters_frac": round(float(np.mean(near[:ticks])), 3),  # ticks with the transition check on
+    }))
+    s_us = np.array([t for t, _c in sel_ns]) / 1e3
+    row["selection"] = _stats(s_us, [c for _t, c in sel_ns])
+    return row
 
 
 def _control(ticks: int) -> dict:
@@ -79,20 +133,31 @@ def _control(ticks: int) -> dict:
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="companion bench", description="Time the avoidance core.")
+    ap = argparse.ArgumentParser(prog="companion bench", description="Time the avoidance decision and control.")
     ap.add_argument("--json", action="store_true", help="print one JSON object")
-    ap.add_argument("--ticks", type=int, default=200, help="timed calls per size")
+    ap.add_argument("--ticks", type=int, default=200, help="timed decisions per size and scene kind")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--sizes", type=int, nargs="*", default=list(CORE_SIZES))
     args = ap.parse_args(argv)
-    rows = [bench_avoidance(n, ticks=args.ticks if n < 1000 else max(1, args.ticks // 4), seed=args.seed) for n in args.sizes]
-    out = {"core": rows, "control": _control(args.ticks)}
+    rows = []
+    for n in args.sizes:
+        t = args.ticks if n < 1000 else max(1, args.ticks // 4)
+        for close in (True, False):
+            rows.append(bench_decide(n, ticks=t, seed=args.seed, close=close))
+    out = {"decide": rows, "control": _control(args.ticks)}
     if args.json:
         print(json.dumps(out))
     else:
-        print(f"{'targets':>8} {'median µs':>10} {'p99 µs':>10} {'µs/target':>10} {'candidates':>10}")
+        print("Pipeline.decide (tvo, default method, otter; transition check and hysteresis on) and bare selection")
+        print(f"{'targets':>8} {'scene':>6} {'decide med µs':>14} {'p99 µs':>9} {'cands':>7} {'close q.':>9} "
+              f"{'select med µs':>14} {'p99 µs':>9}")
         for r in rows:
-            print(f"{r['targets']:>8} {r['median_us']:>10} {r['p99_us']:>10} {r['us_per_target']:>10} {r['candidates']:>10}")
+            s = r["selection"]
+            print(f"{r['targets']:>8} {r['scene']:>6} {r['median_us']:>14} {r['p99_us']:>9} {r['candidates']:>7} "
+                  f"{r['close_quarters_frac']:>9} {s['median_us']:>14} {s['p99_us']:>9}")
+        c = out["control"]
+        if "median_us" in c:
+            print(f"control tick: median {c['median_us']:.1f} µs, p99 {c['p99_us']:.1f} µs")
     return 0
 
 

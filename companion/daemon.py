@@ -41,7 +41,6 @@ from collections.abc import Callable
 from typing import Any
 
 from companion.config import ConfigError, load_boat, load_method
-from companion.core import jit
 from companion.core.geometry import wrap_angle
 from companion.core.pipeline import Pipeline
 from companion.core.tracker import Tracker
@@ -73,6 +72,7 @@ from companion.failsafe import ENGAGED, FailsafeMachine, Inputs, RiskSummary, as
 from companion.links.ais import open_ais_link
 from companion.links.mavlink import MavlinkError, MavlinkLink
 from companion.links.mavlink_out import OutputError, Setpoint, make_output
+from companion.warmup import warm_up
 
 __all__ = ["STATE_CODES", "AutopilotStatus", "Daemon", "DecisionLog", "LoopStats", "RateLimiter", "TickInputs",
            "build_parser", "encounter_text", "main", "scaled_clock"]
@@ -150,7 +150,7 @@ class Daemon:
         cfg = self.cfg
         # load (or, first run after an install or upgrade, compile) the avoidance kernels before anything is
         # connected, so that the first real avoidance tick is not the one that pays for it
-        log.info("avoidance kernels ready in %.2f s", jit.warm_up())
+        log.info("avoidance kernels ready in %.2f s", warm_up())
         self.link = link = make_link(cfg, self.now_us)
         link.open()
         self.out(f"companion: connecting {cfg.mavlink.connection} (output {cfg.output.mode}, takeover "

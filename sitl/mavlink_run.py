@@ -37,9 +37,9 @@ from pathlib import Path
 import numpy as np
 
 from companion.analysis.runlog import RunLog, VesselTrack
-from companion.core import jit
 from companion.core.geometry import ned_to_geodetic
 from companion.core.pipeline import MODES
+from companion.warmup import warm_up
 
 from .truth_log import read_jsonl, read_truth
 from .vehicle import free_udp_port
@@ -194,7 +194,7 @@ def run_over_mavlink(
 def _run(scenario, method, seed, duration, speedup, output_mode, origin, work: Path, stop_at_goal, timeout_s,
          progress) -> RunLog:
     wall0 = time.perf_counter()
-    jit.warm_up()  # compile the avoidance kernels here if the cache is cold: not in both children at once
+    warm_up()  # compile the avoidance kernels here if the cache is cold: not in both children at once
     port = free_udp_port()
     truth_path, dec_path, stats_path = work / "truth.jsonl", work / "decisions.jsonl", work / "daemon_stats.json"
     cfg_path = work / "daemon.toml"

@@ -340,15 +340,17 @@ def test_overlap_answer_opens_the_range():
 
 
 def test_bench_main_prints_json(capsys):
-    """companion/bench.py runs and prints the JSON keys (timings are never asserted: DESIGN §9)."""
+    """companion/bench.py times Pipeline.decide and the bare selection (timings are never asserted: DESIGN §9)."""
     import json
 
     from companion import bench
 
-    assert bench.main(["--json", "--ticks", "2", "--sizes", "1", "10"]) == 0
+    assert bench.main(["--json", "--ticks", "12", "--sizes", "1", "10"]) == 0
     out = json.loads(capsys.readouterr().out)
-    assert set(out) == {"core", "control"}
-    assert [r["targets"] for r in out["core"]] == [1, 10]
-    for r in out["core"]:
-        assert {"targets", "median_us", "p99_us", "us_per_target", "candidates"} <= set(r)
+    assert set(out) == {"decide", "control"}
+    assert [(r["targets"], r["scene"]) for r in out["decide"]] == [(1, "close"), (1, "far"), (10, "close"), (10, "far")]
+    for r in out["decide"]:
+        assert {"median_us", "p99_us", "us_per_target", "candidates", "selection"} <= set(r)
+        # the close scenes do reach close quarters (the transition check runs), the far ones do not
+        assert (r["close_quarters_frac"] > 0.5) == (r["scene"] == "close"), r
     assert isinstance(out["control"], dict)

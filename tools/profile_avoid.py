@@ -2,7 +2,7 @@
 
     python tools/profile_avoid.py [N ...]        (default 1 10 100; bench scenes of companion.bench)
 
-COMPANION_JIT=0 profiles the numpy code instead of the compiled kernels. Timings are reported, never asserted.
+COMPANION_JIT=0 profiles the same kernels run as plain Python. Timings are reported, never asserted.
 """
 
 from __future__ import annotations
@@ -21,6 +21,7 @@ from companion.core import risk as riskm
 from companion.core import selection as selm
 from companion.core import tvo
 from companion.core.tvo import avoid
+from companion.core.types import TargetSet
 
 
 def main(sizes) -> None:
@@ -29,7 +30,7 @@ def main(sizes) -> None:
     own_v = np.array([2.0, 0.0])
     for n in sizes:
         rng = np.random.default_rng(0)
-        scenes = [_scene(n, rng, cfg, u_max) for _ in range(200)]
+        scenes = [TargetSet.of(np.arange(n), *_scene(n, rng, cfg, u_max, 1.5, False)) for _ in range(200)]
         avoid(np.zeros(2), own_v, 0.0, 1.5, scenes[0], own_v, cfg, u_max, "tvo")
         tr, to, ts, tt = [], [], [], []
         for tg in scenes:

@@ -1,60 +1,94 @@
-"""Compiled (numba) kernels of the avoidance tick: the same arithmetic as the numpy code, fused per target.
+"""The avoidance maths of Qu & Cai (2022), Eqs 1-15, as small compiled functions: one per paper stage.
 
-The numpy functions in risk.py, tvo.py and selection.py stay the readable, equation-by-equation API; these
-kernels are their transcriptions into loops, operation for operation (same order, same rounding, no
-fastmath), so the answers agree with the numpy composition to the last bit or so (tests/test_kernels.py,
-tests/test_avoid_equivalence.py). Loops here are compiled: no Python loop per target runs in the hot path.
+This is the only implementation. ``risk.assess``, ``tvo.expanded_obstacles`` and ``selection.select_velocity``
+are short plain-Python drivers over these kernels (the selection driver applies a caller's candidate filter
+between the compiled stages), so every call path of ``Pipeline`` runs the same arithmetic.
 
-``@njit(cache=True)``: a process loads the compiled machine code from ``__pycache__`` on the first call of
-each kernel (the very first process after a source change compiles and writes it). Callers reach this
-module through ``jit.kernels()`` (numba is imported on first use); ``jit.warm_up()`` makes those first
-calls on tiny inputs, so a daemon can pay that at start instead of on its first real tick.
+Stages: risk (Eqs 1-8: ``risk_rows``), V_B (Eqs 12-14: ``velocity_range``, ``direction_expansion``,
+``vb_polygon``), the TVO polygon (Eqs 9-11: ``tvo_polygon``), the Minkowski sum (``minkowski``), the
+half-planes (``half_planes``), the candidates of Eq 15 (``cheap_candidates``, ``pair_candidates``,
+``ring_candidates``), the free test (``prepare``, ``first_free``, ``free_mask``, ``inside``) and the time to
+collision (``ttc_one``, ``ttc_matrix``, ``boxed_pick``). No fastmath: IEEE operations in source order.
+
+Compiled with ``jit.njit`` (numba, ``cache=True``); ``COMPANION_JIT=0`` or ``NUMBA_DISABLE_JIT=1`` runs the same
+functions as plain Python. The parameter vectors (one float64 array per config: few kernel arguments) are laid
+out here (``R_*``, ``P_*``) and built, cached per config, by ``risk_params`` / ``tvo_params``.
 """
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
-from numba import njit
 
-from .jit import (  # noqa: F401  (parameter slots, shared with the callers)
-    P_B,
-    P_C,
-    P_CAP_FACTOR,
-    P_CAP_SEGMENTS,
-    P_EDGE_EPS,
-    P_INCLUDE,
-    P_K1,
-    P_K2,
-    P_KAPPA,
-    P_LAMBDA1,
-    P_LAMBDA2,
-    P_MARGIN,
-    P_REL_EDGE,
-    P_RHO1,
-    P_SECTOR,
-    P_STEPS,
-    P_TINY,
-    R_D1_EXTRA,
-    R_D2_FACTOR,
-    R_D2_MIN,
-    R_FLOOR,
-    R_W_DCPA,
-    R_W_TCPA,
-)
-
-__all__ = ["risk_kernel", "obstacles_kernel", "select_kernel", "free_mask_kernel", "avoid_kernel"]
+from .jit import njit
 
 TWO_PI = 2.0 * math.pi
+
+# slots of the parameter vectors
+R_FLOOR, R_W_DCPA, R_W_TCPA, R_D1_EXTRA, R_D2_FACTOR, R_D2_MIN = range(6)
+(P_KAPPA, P_K1, P_LAMBDA1, P_RHO1, P_INCLUDE, P_LAMBDA2, P_K2, P_B, P_C, P_STEPS, P_MARGIN, P_SECTOR,
+ P_CAP_SEGMENTS, P_CAP_FACTOR, P_TINY, P_REL_EDGE, P_EDGE_EPS) = range(17)
+
+CAP_SEGMENTS = 4  # far cap of the TVO polygon: 4 edges over the cone's opening 2λ < π
+CAP_FACTOR = 1.25  # cap radius = CAP_FACTOR·(U_max + |V_B|max) (strictly beyond reachable |v_A|B|)
+EDGE_EPS = 1e-12  # edges shorter than this (m/s) carry no half-plane
+REL_EDGE = 1e-7  # edges shorter than this fraction of the polygon's size carry no half-plane
+TINY_RANGE = 1e-9  # m: centres closer than this coincide (p̂ := north)
+
+
+def f64(a, shape=None):
+    """``a`` as a C-contiguous, writeable float64 array (one compiled specialisation per kernel argument)."""
+    a = np.asarray(a, dtype=np.float64)
+    if shape is not None and a.shape != shape:
+        a = np.broadcast_to(a, shape) if a.size != math.prod(shape) else a.reshape(shape)
+    if not (a.flags.c_contiguous and a.flags.writeable):
+        a = np.array(a, dtype=np.float64, order="C")
+    return a
+
+
+def arc_steps(cfg) -> int:
+    """Fixed number of outer-arc steps of V_B so that δ = Δφ/M ≤ arc_step for the largest Eq 14 value."""
+    dphi_max = min(cfg.lambda2 * max(1.0, 1.0 + cfg.k2), math.pi)
+    return max(1, math.ceil(dphi_max / cfg.arc_step - 1e-9))
+
+
+@functools.cache
+def risk_params(cfg) -> np.ndarray:
+    """The risk parameter vector (R_* slots) of a RiskConfig (read only; cached per equal config)."""
+    prm = np.zeros(6)
+    prm[R_FLOOR] = cfg.v_rel_floor_mps
+    prm[R_W_DCPA] = cfg.w_dcpa
+    prm[R_W_TCPA] = cfg.w_tcpa
+    prm[R_D1_EXTRA] = cfg.d1_extra_m
+    prm[R_D2_FACTOR] = cfg.d2_factor
+    prm[R_D2_MIN] = cfg.d2_min_m
+    prm.flags.writeable = False
+    return prm
+
+
+@functools.cache
+def tvo_params(cfg) -> np.ndarray:
+    """The TVO parameter vector (P_* slots) of a TVOConfig (read only; cached per equal config)."""
+    prm = np.zeros(17)
+    for slot, value in ((P_KAPPA, cfg.kappa_s), (P_K1, cfg.k1), (P_LAMBDA1, cfg.lambda1), (P_RHO1, cfg.rho1),
+                        (P_INCLUDE, float(bool(cfg.include_reported_speed))), (P_LAMBDA2, cfg.lambda2),
+                        (P_K2, cfg.k2), (P_B, cfg.b), (P_C, cfg.c_mps), (P_STEPS, arc_steps(cfg)),
+                        (P_MARGIN, cfg.margin_m), (P_SECTOR, cfg.sector), (P_CAP_SEGMENTS, CAP_SEGMENTS),
+                        (P_CAP_FACTOR, CAP_FACTOR), (P_TINY, TINY_RANGE), (P_REL_EDGE, REL_EDGE),
+                        (P_EDGE_EPS, EDGE_EPS)):
+        prm[slot] = value
+    prm.flags.writeable = False
+    return prm
 
 
 # ---------------------------------------------------------------------------------------------- risk
 
 
-@njit(cache=True)
-def _wrap(a):
-    """geometry.wrap_angle for one float: np.mod(a + π, 2π) (numpy's floor-mod), (0, 2π], minus π."""
+@njit
+def wrap(a):
+    """geometry.wrap_angle for one float: (−π, π], −π maps to +π (np.mod(a + π, 2π) as floor-mod, minus π)."""
     x = a + math.pi
     w = np.fmod(x, TWO_PI)
     if w != 0.0:
@@ -67,9 +101,39 @@ def _wrap(a):
     return w - math.pi
 
 
-@njit(cache=True)
-def risk_kernel(p_rel, v_rel, d1, d2, v_floor, w_dcpa, w_tcpa):
-    """Eqs 1-8 (risk.assess) fused per target: rows chi, dcpa, tcpa, mu_dcpa, mu_tcpa, t1, t2, mu_comp, |v_A|B|."""
+@njit
+def mu_dcpa(dcpa, d1, d2):
+    """Eq 4: direct collision probability from DCPA (1 inside d1, sine ramp to 0 at d2)."""
+    span = d2 - d1 if d2 > d1 else 1.0
+    p = 0.5 - 0.5 * math.sin(math.pi / span * (dcpa - 0.5 * (d1 + d2)))
+    return 1.0 if dcpa <= d1 else (p if dcpa < d2 else 0.0)
+
+
+@njit
+def t_within(dcpa, d, v_fl):
+    """Eqs 6-7: t_k = sqrt(d_k² − DCPA²)/|v_A|B| when DCPA ≤ d_k, else 0."""
+    return math.sqrt(max(d * d - dcpa * dcpa, 0.0)) / v_fl if dcpa <= d else 0.0
+
+
+@njit
+def mu_tcpa(tcpa, t1, t2):
+    """Eq 5: potential collision probability from TCPA (1 up to t1, quadratic fall to 0 at t2)."""
+    span = t2 - t1 if t2 > t1 else 1.0
+    r = (t2 - tcpa) / span
+    if tcpa > 0.0 and tcpa <= t1:
+        return 1.0
+    if tcpa > t1 and tcpa < t2 and tcpa > 0.0:
+        return r * r
+    return 0.0
+
+
+@njit
+def risk_rows(p_rel, v_rel, d1, d2, v_floor, w_dcpa, w_tcpa):
+    """Eqs 1-8 per target: rows chi, dcpa, tcpa, mu_dcpa, mu_tcpa, t1, t2, mu_comp, |v_A|B| (raw) of a (9, N) array.
+
+    χ wrapped to (−π, π]; |v_A|B| floored at ``v_floor`` in Eqs 3, 6, 7; DCPA := range when opening (TCPA ≤ 0)
+    or slower than the floor.
+    """
     n = p_rel.shape[0]
     out = np.empty((9, n))
     for j in range(n):
@@ -78,24 +142,15 @@ def risk_kernel(p_rel, v_rel, d1, d2, v_floor, w_dcpa, w_tcpa):
         rng = math.hypot(px, py)
         v_norm = math.hypot(vx, vy)
         v_fl = max(v_norm, v_floor)
-        chi = _wrap(math.atan2(py, px) - math.atan2(vy, vx))  # Eq 1
+        chi = wrap(math.atan2(py, px) - math.atan2(vy, vx))  # Eq 1
         abs_chi = abs(chi)
         tcpa = rng * math.cos(abs_chi) / v_fl  # Eq 3
         dcpa = rng if (tcpa <= 0.0 or v_norm < v_floor) else rng * math.sin(abs_chi)  # Eq 2
         a, b = d1[j], d2[j]
-        span = b - a if b > a else 1.0  # Eq 4
-        p = 0.5 - 0.5 * math.sin(math.pi / span * (dcpa - 0.5 * (a + b)))
-        md = 1.0 if dcpa <= a else (p if dcpa < b else 0.0)
-        t1 = math.sqrt(max(a * a - dcpa * dcpa, 0.0)) / v_fl if dcpa <= a else 0.0  # Eqs 6-7
-        t2 = math.sqrt(max(b * b - dcpa * dcpa, 0.0)) / v_fl if dcpa <= b else 0.0
-        span = t2 - t1 if t2 > t1 else 1.0  # Eq 5
-        r = (t2 - tcpa) / span
-        if tcpa > 0.0 and tcpa <= t1:
-            mt = 1.0
-        elif tcpa > t1 and tcpa < t2 and tcpa > 0.0:
-            mt = r * r
-        else:
-            mt = 0.0
+        md = mu_dcpa(dcpa, a, b)
+        t1 = t_within(dcpa, a, v_fl)
+        t2 = t_within(dcpa, b, v_fl)
+        mt = mu_tcpa(tcpa, t1, t2)
         out[0, j] = chi
         out[1, j] = dcpa
         out[2, j] = tcpa
@@ -110,9 +165,95 @@ def risk_kernel(p_rel, v_rel, d1, d2, v_floor, w_dcpa, w_tcpa):
 
 # ------------------------------------------------------------------------------------------ obstacles
 
-@njit(cache=True)
+
+@njit
+def magnitude_expansion(speed, mu, prm):
+    """Eq 12: Δv_o = Λ1 |v_o| (1 − exp(−ρ1 μ_comp))."""
+    return prm[P_LAMBDA1] * speed * (1.0 - math.exp(-prm[P_RHO1] * mu))
+
+
+@njit
+def velocity_range(speed, mu, prm):
+    """Eq 13: |v'_o| ∈ [k1|v_o|, k1|v_o| + Δv_o], widened to contain |v_o| if include_reported_speed."""
+    lo = prm[P_K1] * speed
+    hi = lo + magnitude_expansion(speed, mu, prm)
+    if prm[P_INCLUDE] != 0.0:
+        lo = min(lo, speed)
+        hi = max(hi, speed)
+    return lo, hi
+
+
+@njit
+def direction_expansion(mu, chi, v_rel_norm, prm):
+    """Eq 14: Δφ = Λ2 (|v_A|B| > c, |χ| ≤ b); 0 (|v_A|B| > c, |χ| > b); Λ2(1 + k2 μ) (|v_A|B| ≤ c); capped at π."""
+    lambda2 = prm[P_LAMBDA2]
+    fast = lambda2 if abs(chi) <= prm[P_B] else 0.0
+    dphi = fast if v_rel_norm > prm[P_C] else lambda2 * (1.0 + prm[P_K2] * mu)
+    return min(dphi, math.pi)
+
+
+@njit
+def vb_polygon(out, vox, voy, lo, hi, dphi, steps):
+    """V_B (Eqs 13-14) as a convex CCW polygon into ``out`` (steps + 3, 2); returns its outer radius.
+
+    [lo∠φ, ρ∠φ, ρ∠(φ+δ), …, ρ∠(φ+Δφ), lo∠(φ+Δφ)], φ the reported course, ρ = hi/cos(δ/2), δ = Δφ/steps.
+    """
+    phi = math.atan2(voy, vox)
+    delta = dphi / steps
+    rho = hi / math.cos(0.5 * delta)
+    out[0, 0] = lo * math.cos(phi)
+    out[0, 1] = lo * math.sin(phi)
+    for i in range(steps + 1):
+        a = phi + delta * float(i)
+        out[i + 1, 0] = rho * math.cos(a)
+        out[i + 1, 1] = rho * math.sin(a)
+    a = phi + dphi
+    out[steps + 2, 0] = lo * math.cos(a)
+    out[steps + 2, 1] = lo * math.sin(a)
+    return hi / math.cos(0.5 * dphi / steps)
+
+
+@njit
+def tvo_polygon(out, px, py, rs, kappa, cap, tiny_range, rel_edge):
+    """Eqs 9-11 with Fig 3a's chord: the truncated cone as a CCW polygon into ``out`` (CAP_SEGMENTS + 3, 2).
+
+    Vertices: chord end T−/κ, far-cap vertices from −λ to +λ about p̂ at cap/cos(δ/2) (cap at least twice the
+    chord's radius), chord end T+/κ; λ = asin(R/D), T± the tangent points at L = sqrt(D² − R²). Overlapping
+    discs (D ≤ R): λ = π/2 and the chord shrinks to the apex (the closing half-disc); D ≈ 0: p̂ := north.
+    A chord shorter than rel_edge of the cap is dropped (the apex kept: the polygon only grows).
+    """
+    kt = out.shape[0]
+    cap_segments = kt - 3
+    d = math.hypot(px, py)
+    if d > tiny_range:
+        inv = 1.0 / d
+        ux, uy = px * inv, py * inv
+        sin_l = min(rs / d, 1.0)
+    else:
+        ux, uy = 1.0, py * 0.0
+        sin_l = 1.0
+    cos_l = math.sqrt(max(1.0 - sin_l * sin_l, 0.0))
+    lam = math.asin(sin_l)
+    chord_r = math.sqrt(max(d * d - rs * rs, 0.0)) / kappa
+    step = (2.0 / cap_segments) * lam
+    cap_r = max(cap, 2.0 * chord_r) / math.cos(0.5 * step)
+    if chord_r < rel_edge * cap_r:
+        chord_r = 0.0
+    for i in range(kt):
+        if i == 0:
+            ca, sa, r = cos_l, -sin_l, chord_r
+        elif i == kt - 1:
+            ca, sa, r = cos_l, sin_l, chord_r
+        else:
+            a = step * float(i - 1) - lam
+            ca, sa, r = math.cos(a), math.sin(a), cap_r
+        out[i, 0] = r * (ca * ux - sa * uy)
+        out[i, 1] = r * (ca * uy + sa * ux)
+
+
+@njit
 def _bottom(z, k):
-    """Index of the lowest (min y, then min x) of the first k vertices of z (k, 2): tvo._bottom."""
+    """Index of the lowest (min y, then min x) of the first k vertices of z (k, 2): where a CCW edge walk starts."""
     ymin = z[0, 1]
     for i in range(1, k):
         if z[i, 1] < ymin:
@@ -126,16 +267,83 @@ def _bottom(z, k):
     return best
 
 
-@njit(cache=True)
-def obstacles_kernel(p_rel, v_o, radius_sum, mu, chi, v_rel_norm, prm, u_max, expand):
-    """Eqs 9-14 (tvo.expanded_obstacles) fused per target: TVO polygon, V_B polygon, their Minkowski sum, half-planes.
+@njit
+def minkowski(out, a, b):
+    """P ⊕ Q of convex CCW polygons a (Ka, 2), b (Kb, 2) into ``out`` (Ka + Kb, 2), CCW.
 
-    ``prm``: tvo_params(cfg) (κ, k1, Λ1, ρ1, include_reported_speed, Λ2, k2, b, c, arc steps, margin, and the
-    polygon constants of tvo.py).
+    From the sum of the two lowest vertices, walk the edges of both sorted by angle in [0, 2π) (stable).
     """
-    kappa, k1, lambda1, rho1 = prm[P_KAPPA], prm[P_K1], prm[P_LAMBDA1], prm[P_RHO1]
-    include_speed = prm[P_INCLUDE] != 0.0
-    lambda2, k2, b, c_mps = prm[P_LAMBDA2], prm[P_K2], prm[P_B], prm[P_C]
+    ka = a.shape[0]
+    kb = b.shape[0]
+    k = ka + kb
+    edges = np.empty((k, 2))
+    ang = np.empty(k)
+    ia = _bottom(a, ka)
+    ib = _bottom(b, kb)
+    sx = a[ia, 0] + b[ib, 0]
+    sy = a[ia, 1] + b[ib, 1]
+    for i in range(ka):
+        i2 = i + 1 if i + 1 < ka else 0
+        edges[i, 0] = a[i2, 0] - a[i, 0]
+        edges[i, 1] = a[i2, 1] - a[i, 1]
+    for i in range(kb):
+        i2 = i + 1 if i + 1 < kb else 0
+        edges[ka + i, 0] = b[i2, 0] - b[i, 0]
+        edges[ka + i, 1] = b[i2, 1] - b[i, 1]
+    for i in range(k):
+        t = math.atan2(edges[i, 1], edges[i, 0])
+        if t < 0.0:
+            t += 2.0 * math.pi
+        ang[i] = t
+    order = np.argsort(ang, kind="mergesort")
+    out[0, 0] = sx
+    out[0, 1] = sy
+    cx = edges[order[0], 0]
+    cy = edges[order[0], 1]
+    for i in range(1, k):
+        out[i, 0] = sx + cx
+        out[i, 1] = sy + cy
+        cx += edges[order[i], 0]
+        cy += edges[order[i], 1]
+
+
+@njit
+def half_planes(verts, normals, offsets, edge_eps, rel_edge):
+    """Outward unit normals (e_y, −e_x)/|e| and offsets n·z of the edges of a CCW polygon verts (K, 2).
+
+    v is inside iff n_k·v < c_k for every k. An edge shorter than max(edge_eps, rel_edge·extent) has no
+    accurate direction: n = 0, c = +inf (no constraint; the polygon extends to its neighbours' lines).
+    """
+    k = verts.shape[0]
+    size = 0.0
+    for i in range(k):
+        size = max(size, abs(verts[i, 0]), abs(verts[i, 1]))
+    tol = max(edge_eps, rel_edge * size)
+    for i in range(k):
+        i2 = i + 1 if i + 1 < k else 0
+        ex = verts[i2, 0] - verts[i, 0]
+        ey = verts[i2, 1] - verts[i, 1]
+        length = math.hypot(ex, ey)
+        if length > tol:
+            inv = 1.0 / length
+            nx, ny = ey * inv, -ex * inv
+            normals[i, 0] = nx
+            normals[i, 1] = ny
+            offsets[i] = nx * verts[i, 0] + ny * verts[i, 1]
+        else:
+            normals[i, 0] = 0.0
+            normals[i, 1] = 0.0
+            offsets[i] = np.inf
+
+
+@njit
+def obstacles(p_rel, v_o, radius_sum, mu, chi, v_rel_norm, prm, u_max, expand):
+    """Eqs 9-14 per target: V_B, the TVO polygon, TVO ⊕ V_B (``expand``; else TVO shifted by v_o), half-planes.
+
+    Returns vertices (N, K, 2), normals (N, K, 2), offsets (N, K), tvo (N, KT, 2), vb (N, KB, 2), vb_mag (N, 2)
+    [inner, outer] and Δφ (N,). The far cap is CAP_FACTOR·(U_max + |V_B|max) + R/κ.
+    """
+    kappa = prm[P_KAPPA]
     steps, cap_segments = int(prm[P_STEPS]), int(prm[P_CAP_SEGMENTS])
     cap_factor, tiny_range, rel_edge, edge_eps = prm[P_CAP_FACTOR], prm[P_TINY], prm[P_REL_EDGE], prm[P_EDGE_EPS]
     n = p_rel.shape[0]
@@ -149,37 +357,14 @@ def obstacles_kernel(p_rel, v_o, radius_sum, mu, chi, v_rel_norm, prm, u_max, ex
     offsets = np.empty((n, k))
     vb_mag = np.empty((n, 2))
     dphi_out = np.empty(n)
-    ang = np.empty(k)
-    edges = np.empty((k, 2))
     for j in range(n):
-        px, py = p_rel[j, 0], p_rel[j, 1]
         vox, voy = v_o[j, 0], v_o[j, 1]
         rs = radius_sum[j]
         speed = math.hypot(vox, voy)
-        # Eqs 12-14: V_B magnitude range and direction expansion
-        if expand:
-            m = mu[j]
-            lo = k1 * speed
-            hi = lo + lambda1 * speed * (1.0 - math.exp(-rho1 * m))
-            if include_speed:
-                lo = min(lo, speed)
-                hi = max(hi, speed)
-            fast = lambda2 if abs(chi[j]) <= b else 0.0
-            dphi = fast if v_rel_norm[j] > c_mps else lambda2 * (1.0 + k2 * m)
-            dphi = min(dphi, math.pi)
-            phi = math.atan2(voy, vox)
-            delta = dphi / steps
-            rho = hi / math.cos(0.5 * delta)
-            vb[j, 0, 0] = lo * math.cos(phi)
-            vb[j, 0, 1] = lo * math.sin(phi)
-            for i in range(steps + 1):
-                a = phi + delta * float(i)
-                vb[j, i + 1, 0] = rho * math.cos(a)
-                vb[j, i + 1, 1] = rho * math.sin(a)
-            a = phi + dphi
-            vb[j, steps + 2, 0] = lo * math.cos(a)
-            vb[j, steps + 2, 1] = lo * math.sin(a)
-            vb_max = hi / math.cos(0.5 * dphi / steps)
+        if expand:  # Eqs 12-14
+            lo, hi = velocity_range(speed, mu[j], prm)
+            dphi = direction_expansion(mu[j], chi[j], v_rel_norm[j], prm)
+            vb_max = vb_polygon(vb[j], vox, voy, lo, hi, dphi, steps)
         else:
             lo = speed
             hi = speed
@@ -191,101 +376,30 @@ def obstacles_kernel(p_rel, v_o, radius_sum, mu, chi, v_rel_norm, prm, u_max, ex
         vb_mag[j, 1] = hi
         dphi_out[j] = dphi
         cap = cap_factor * (u_max + vb_max) + rs / kappa
-        # Eqs 9-11: the truncated cone (chord, legs, far cap) about p̂
-        d = math.hypot(px, py)
-        if d > tiny_range:
-            inv = 1.0 / d
-            ux, uy = px * inv, py * inv
-            sin_l = min(rs / d, 1.0)
-        else:
-            ux, uy = 1.0, py * 0.0
-            sin_l = 1.0
-        cos_l = math.sqrt(max(1.0 - sin_l * sin_l, 0.0))
-        lam = math.asin(sin_l)
-        chord_r = math.sqrt(max(d * d - rs * rs, 0.0)) / kappa
-        step = (2.0 / cap_segments) * lam
-        cap_r = max(cap, 2.0 * chord_r) / math.cos(0.5 * step)
-        if chord_r < rel_edge * cap_r:
-            chord_r = 0.0
-        for i in range(kt):
-            if i == 0:
-                ca, sa, r = cos_l, -sin_l, chord_r
-            elif i == kt - 1:
-                ca, sa, r = cos_l, sin_l, chord_r
-            else:
-                a = step * float(i - 1) - lam
-                ca, sa, r = math.cos(a), math.sin(a), cap_r
-            tvo[j, i, 0] = r * (ca * ux - sa * uy)
-            tvo[j, i, 1] = r * (ca * uy + sa * ux)
-        # TVO ⊕ V_B: edges of both merged by angle in [0, 2π) from the sum of the lowest vertices
+        tvo_polygon(tvo[j], p_rel[j, 0], p_rel[j, 1], rs, kappa, cap, tiny_range, rel_edge)  # Eqs 9-11
         if expand:
-            ia = _bottom(tvo[j], kt)
-            ib = _bottom(vb[j], kb)
-            sx = tvo[j, ia, 0] + vb[j, ib, 0]
-            sy = tvo[j, ia, 1] + vb[j, ib, 1]
-            for i in range(kt):
-                i2 = i + 1 if i + 1 < kt else 0
-                edges[i, 0] = tvo[j, i2, 0] - tvo[j, i, 0]
-                edges[i, 1] = tvo[j, i2, 1] - tvo[j, i, 1]
-            for i in range(kb):
-                i2 = i + 1 if i + 1 < kb else 0
-                edges[kt + i, 0] = vb[j, i2, 0] - vb[j, i, 0]
-                edges[kt + i, 1] = vb[j, i2, 1] - vb[j, i, 1]
-            for i in range(k):
-                t = math.atan2(edges[i, 1], edges[i, 0])
-                if t < 0.0:
-                    t += 2.0 * math.pi
-                ang[i] = t
-            order = np.argsort(ang, kind="mergesort")
-            verts[j, 0, 0] = sx
-            verts[j, 0, 1] = sy
-            cx = edges[order[0], 0]
-            cy = edges[order[0], 1]
-            for i in range(1, k):
-                verts[j, i, 0] = sx + cx
-                verts[j, i, 1] = sy + cy
-                cx += edges[order[i], 0]
-                cy += edges[order[i], 1]
+            minkowski(verts[j], tvo[j], vb[j])
         else:
             for i in range(kt):
                 verts[j, i, 0] = tvo[j, i, 0] + vox
                 verts[j, i, 1] = tvo[j, i, 1] + voy
-        # half-planes: outward unit normal (e_y, −e_x)/|e| and offset n·z of every edge
-        size = 0.0
-        for i in range(k):
-            size = max(size, abs(verts[j, i, 0]), abs(verts[j, i, 1]))
-        tol = max(edge_eps, rel_edge * size)
-        for i in range(k):
-            i2 = i + 1 if i + 1 < k else 0
-            ex = verts[j, i2, 0] - verts[j, i, 0]
-            ey = verts[j, i2, 1] - verts[j, i, 1]
-            length = math.hypot(ex, ey)
-            if length > tol:
-                inv = 1.0 / length
-                nx, ny = ey * inv, -ex * inv
-                normals[j, i, 0] = nx
-                normals[j, i, 1] = ny
-                offsets[j, i] = nx * verts[j, i, 0] + ny * verts[j, i, 1]
-            else:
-                normals[j, i, 0] = 0.0
-                normals[j, i, 1] = 0.0
-                offsets[j, i] = np.inf
+        half_planes(verts[j], normals[j], offsets[j], edge_eps, rel_edge)
     return verts, normals, offsets, tvo, vb, vb_mag, dphi_out
 
 
 # ------------------------------------------------------------------------------------------ selection
 
-EPS = 1e-7
-REACH_TOL = 1e-6
-ON_BOUNDARY = 1e-5
-MAX_PAIR_EDGES = 256
-TTC_NEVER = 1e9
-DISC_SLACK = 1e-9
+EPS = 1e-7  # m/s: candidates on an obstacle boundary are pushed this far outside it
+REACH_TOL = 1e-6  # m/s: tolerance on the reachable set's boundary
+ON_BOUNDARY = 1e-5  # m/s: v_r this close to an obstacle's boundary marks it active
+MAX_PAIR_EDGES = 256  # bound on edges entering the O(E²) pairwise intersections
+TTC_NEVER = 1e9  # s: "no contact" in the boxed-in score
+DISC_SLACK = 1e-9  # m/s: a half-plane farther than u_max + REACH_TOL + this never excludes a candidate
 
 
-@njit(cache=True)
+@njit
 def _contains(x, y, u, full, half_or_less, dlx, dly, drx, dry):
-    """selection._Region.contains for one velocity (REACH_TOL on every boundary)."""
+    """One velocity in the reachable set (REACH_TOL on every boundary); the sector edges' directions given."""
     sq = x * x + y * y
     ok = sq <= (u + REACH_TOL) * (u + REACH_TOL)
     if full or not ok:
@@ -296,7 +410,7 @@ def _contains(x, y, u, full, half_or_less, dlx, dly, drx, dry):
     return ang or sq <= REACH_TOL * REACH_TOL
 
 
-@njit(cache=True)
+@njit
 def _is_free(x, y, nrm, off, starts, last):
     """Eq 15 free test of one velocity: outside (n·v − c ≥ 0 for some edge of) every obstacle; early exit.
 
@@ -323,7 +437,7 @@ def _is_free(x, y, nrm, off, starts, last):
     return True
 
 
-@njit(cache=True)
+@njit
 def _first_free(c, m, nrm, off, starts, covered, last):
     """Index of the first free row of the sorted candidates c[:m] (Eq 15 nearest first), or -1."""
     if covered:
@@ -334,9 +448,9 @@ def _first_free(c, m, nrm, off, starts, covered, last):
     return -1
 
 
-@njit(cache=True)
-def free_mask_kernel(v, nrm, off, starts, covered):
-    """Eq 15 free test of many velocities (selection._FreeTest): outside every obstacle's relevant half-planes."""
+@njit
+def free_mask(v, nrm, off, starts, covered):
+    """(M,) bool: Eq 15 free test of many velocities, outside every obstacle (prepare's half-planes)."""
     m = v.shape[0]
     out = np.zeros(m, dtype=np.bool_)
     if covered:
@@ -347,9 +461,9 @@ def free_mask_kernel(v, nrm, off, starts, covered):
     return out
 
 
-@njit(cache=True)
+@njit
 def _sorted_rows(c, m, vdx, vdy, limit, u, full, half, dlx, dly, drx, dry):
-    """selection._sorted_by_distance: reachable rows of c[:m] nearer to v_d than limit, nearest first (stable)."""
+    """Reachable rows of c[:m] nearer to v_d than limit, nearest first (stable)."""
     d2 = np.empty(m)
     keep = np.empty(m, dtype=np.int64)
     nk = 0
@@ -371,9 +485,9 @@ def _sorted_rows(c, m, vdx, vdy, limit, u, full, half, dlx, dly, drx, dry):
     return out
 
 
-@njit(cache=True)
-def _ttc_one(vx, vy, px, py, ox, oy, rr):
-    """selection.time_to_collision for one velocity and one target: first t ≥ 0 with |p − (v − v_o) t| = R."""
+@njit
+def ttc_one(vx, vy, px, py, ox, oy, rr):
+    """Time to collision of one velocity with one target: first t ≥ 0 with |p − (v − v_o) t| = R."""
     wx = vx - ox
     wy = vy - oy
     pw = wx * px + wy * py
@@ -387,9 +501,9 @@ def _ttc_one(vx, vy, px, py, ox, oy, rr):
     return TTC_NEVER
 
 
-@njit(cache=True)
+@njit
 def _may_hit(p_rel, v_o, radius, speed):
-    """selection._may_hit: (N,) some own velocity |v| ≤ speed can reach target j's disc (closing, in its cone)."""
+    """(N,) bool: some own velocity |v| ≤ speed can reach target j's disc (closing, in its cone)."""
     n = p_rel.shape[0]
     out = np.empty(n, dtype=np.bool_)
     for j in range(n):
@@ -412,9 +526,9 @@ def _may_hit(p_rel, v_o, radius, speed):
     return out
 
 
-@njit(cache=True)
+@njit
 def _max_viol(x, y, normals, offsets, o):
-    """max over all edges k of obstacle o of n_k·v − c_k (≥ 0: v outside it); selection._violation."""
+    """max over all edges k of obstacle o of n_k·v − c_k (≥ 0: v outside it)."""
     mx = -np.inf
     for h in range(offsets.shape[1]):
         val = x * normals[o, h, 0] + y * normals[o, h, 1] - offsets[o, h]
@@ -423,9 +537,9 @@ def _max_viol(x, y, normals, offsets, o):
     return mx
 
 
-@njit(cache=True)
-def _done(vx, vy, vd, normals, offsets, kept, p_rel, v_o, radius, u, ttc, have_ttc):
-    """selection.select_velocity's done(): clamp to u_max, the active set, first-contact time."""
+@njit
+def done(vx, vy, vd, normals, offsets, kept, p_rel, v_o, radius, u, ttc, have_ttc):
+    """The answer v_r: clamped to u_max, the active set (v_d inside, or v_r on the boundary), first-contact time."""
     sp = math.hypot(vx, vy)
     if sp > u and u > 0.0:
         f = u / sp
@@ -441,7 +555,7 @@ def _done(vx, vy, vd, normals, offsets, kept, p_rel, v_o, radius, u, ttc, have_t
         if n_all:
             ttc = TTC_NEVER
             for j in range(n_all):
-                t = _ttc_one(vx, vy, p_rel[j, 0], p_rel[j, 1], v_o[j, 0], v_o[j, 1], radius[j])
+                t = ttc_one(vx, vy, p_rel[j, 0], p_rel[j, 1], v_o[j, 0], v_o[j, 1], radius[j])
                 if t < ttc:
                     ttc = t
     if ttc >= TTC_NEVER:
@@ -452,9 +566,9 @@ def _done(vx, vy, vd, normals, offsets, kept, p_rel, v_o, radius, u, ttc, have_t
     return v_r, active, ttc
 
 
-@njit(cache=True)
-def _relevant(normals, offsets, u):
-    """Prune obstacles out of reach, keep the half-planes whose line comes within the disc (selection._FreeTest).
+@njit
+def prepare(normals, offsets, u):
+    """Prune obstacles out of reach, keep the half-planes whose line comes within the disc (the free test's set).
 
     Returns kept obstacles, CSR starts over the obstacles with relevant half-planes, each half-plane's
     (obstacle, edge), normal and offset, and ``covered`` (some kept obstacle contains the whole disc).
@@ -497,7 +611,7 @@ def _relevant(normals, offsets, u):
     return kept[:nk].copy(), starts[: ns + 1].copy(), hp[:nh].copy(), nrm[:nh].copy(), off[:nh].copy(), covered
 
 
-@njit(cache=True)
+@njit
 def _segments(vertices, hp, nrm, u):
     """The relevant half-planes' edges a + t e (t ∈ [0, 1]) that come within the disc: a, e, normals, |e|²."""
     nh = hp.shape[0]
@@ -534,10 +648,10 @@ def _segments(vertices, hp, nrm, u):
     return a[:ne].copy(), e[:ne].copy(), en[:ne].copy(), ee[:ne].copy()
 
 
-@njit(cache=True)
+@njit
 def _cheap_candidates(vdx, vdy, a, e, en, ee, u, heading, full, dlx, dly, drx, dry):
     """v_d, its feet on the edges, edges ∩ top-speed circle, the reachable set's boundary points, edges ∩ sector
-    edges (selection.select_velocity's cheap candidates, in its order; NaN rows where a circle root is missing).
+    edges (in this order; NaN rows where a circle root is missing).
 
     Returns the candidate rows and each edge's distance to v_d.
     """
@@ -619,9 +733,9 @@ def _cheap_candidates(vdx, vdy, a, e, en, ee, u, heading, full, dlx, dly, drx, d
     return cheap[:m].copy(), edge_dist
 
 
-@njit(cache=True)
+@njit
 def _edge_pairs(a, e, en, near):
-    """Intersections of the segments ``near`` pairwise (i < j in that order), pushed outside both (selection._edge_pairs)."""
+    """Intersections of the segments ``near`` pairwise (i < j in that order), pushed outside both."""
     nn = near.shape[0]
     pts = np.empty((nn * (nn - 1) // 2, 2))
     npts = 0
@@ -653,9 +767,9 @@ def _edge_pairs(a, e, en, near):
     return pts[:npts].copy()
 
 
-@njit(cache=True)
+@njit
 def _ring_points(vdx, vdy, u, heading, ring_y, ring_speeds):
-    """selection._ring: speed-major rings at ring_speeds·u and at |v_d| (capped), courses heading + ring_y."""
+    """Speed-major rings at ring_speeds·u and at |v_d| (capped), courses heading + ring_y."""
     na = ring_y.shape[0]
     nsp = ring_speeds.shape[0] + 1
     ring = np.empty((nsp * na, 2))
@@ -671,8 +785,8 @@ def _ring_points(vdx, vdy, u, heading, ring_y, ring_speeds):
     return ring
 
 
-@njit(cache=True)
-def _boxed_pick(pool, vdx, vdy, p_rel, v_o, radius, u):
+@njit
+def boxed_pick(pool, vdx, vdy, p_rel, v_o, radius, u):
     """Boxed in: the pool row with the largest time to first contact (rounded to 1e-6 s), ties nearest v_d."""
     hits = np.flatnonzero(_may_hit(p_rel, v_o, radius, u + REACH_TOL))
     pick = 0
@@ -684,7 +798,7 @@ def _boxed_pick(pool, vdx, vdy, p_rel, v_o, radius, u):
         y = pool[i, 1]
         ttc = TTC_NEVER
         for j in hits:
-            t = _ttc_one(x, y, p_rel[j, 0], p_rel[j, 1], v_o[j, 0], v_o[j, 1], radius[j])
+            t = ttc_one(x, y, p_rel[j, 0], p_rel[j, 1], v_o[j, 0], v_o[j, 1], radius[j])
             if t < ttc:
                 ttc = t
         score = np.rint(ttc * 1e6) / 1e6  # np.round(ttc, 6)
@@ -697,110 +811,150 @@ def _boxed_pick(pool, vdx, vdy, p_rel, v_o, radius, u):
     return pick, best_ttc
 
 
-@njit(cache=True)
-def select_kernel(vd, vertices, normals, offsets, p_rel, v_o, radius, u, heading, s, ring_y, ring_speeds):
-    """Eq 15 (selection.select_velocity without a candidate filter): nearest free reachable velocity to v_d.
+# --------------------------------------------------------------------- the stages the selection driver calls
 
-    ``ring_y``: the fallback ring's course offsets from the heading, ``ring_speeds``: its speeds / u_max (the
-    ring at |v_d| is added here). Returns (v_r, active, boxed_in, candidates, ttc), the Selection fields.
+
+@njit
+def contains(x, y, u, heading, s):
+    """Whether velocity (x, y) is in the reachable set: |v| ≤ u, course within heading ± s (REACH_TOL slack)."""
+    return _contains(x, y, u, s >= math.pi, s <= 0.5 * math.pi, math.cos(heading - s), math.sin(heading - s),
+                     math.cos(heading + s), math.sin(heading + s))
+
+
+@njit
+def first_free(c, nrm, off, starts, covered):
+    """Index of the first row of c (sorted nearest first) outside every obstacle (prepare's half-planes), or -1."""
+    last = np.full(1, -1, dtype=np.int64)
+    return _first_free(c, c.shape[0], nrm, off, starts, covered, last)
+
+
+@njit
+def cheap_candidates(vd, vertices, hp, nrm, u, heading, s):
+    """Eq 15's cheap exact candidates, reachable ones sorted nearest v_d first (stable).
+
+    v_d, its feet on the obstacle edges that come within the disc, edges ∩ top-speed circle, the reachable set's
+    boundary points, edges ∩ sector edges. Returns (sorted candidates, how many were generated, the edges a, e,
+    their normals and each edge's distance to v_d), the edges for ``pair_candidates``.
     """
-    vdx = vd[0]
-    vdy = vd[1]
     full = s >= math.pi
     half = s <= 0.5 * math.pi
     dlx = math.cos(heading - s)
     dly = math.sin(heading - s)
     drx = math.cos(heading + s)
     dry = math.sin(heading + s)
-    kept, starts, hp, nrm, off, covered = _relevant(normals, offsets, u)
-    last = np.full(1, -1, dtype=np.int64)
-    if _contains(vdx, vdy, u, full, half, dlx, dly, drx, dry) and (
-            not covered and _is_free(vdx, vdy, nrm, off, starts, last)):
-        v_r, active, ttc = _done(vdx, vdy, vd, normals, offsets, kept, p_rel, v_o, radius, u, 0.0, False)
-        return v_r, active, False, 1, ttc
-
     a, e, en, ee = _segments(vertices, hp, nrm, u)
-    cheap, edge_dist = _cheap_candidates(vdx, vdy, a, e, en, ee, u, heading, full, dlx, dly, drx, dry)
-    n_cand = cheap.shape[0]
-    srt = _sorted_rows(cheap, n_cand, vdx, vdy, np.inf, u, full, half, dlx, dly, drx, dry)
-    k = _first_free(srt, srt.shape[0], nrm, off, starts, covered, last)
-    best = srt[k].copy() if k >= 0 else np.zeros(0)
-    d_best = math.hypot(best[0] - vdx, best[1] - vdy) if k >= 0 else np.inf
+    cheap, edge_dist = _cheap_candidates(vd[0], vd[1], a, e, en, ee, u, heading, full, dlx, dly, drx, dry)
+    srt = _sorted_rows(cheap, cheap.shape[0], vd[0], vd[1], np.inf, u, full, half, dlx, dly, drx, dry)
+    return srt, cheap.shape[0], a, e, en, edge_dist
 
-    # pairwise edge intersections among the edges nearer than the best so far (both twins counted)
+
+@njit
+def pair_candidates(vd, a, e, en, edge_dist, best, u, heading, s):
+    """Pairwise intersections of the edges nearer to v_d than ``best`` (a (2,) candidate, or empty: none yet).
+
+    A nearer free point must lie on two such edges; at most MAX_PAIR_EDGES of the nearest enter. Returns the
+    reachable ones nearer than best, sorted nearest first, and the ordered pairs counted as candidates.
+    """
+    vdx = vd[0]
+    vdy = vd[1]
+    d_best = math.hypot(best[0] - vdx, best[1] - vdy) if best.shape[0] else np.inf
     near = np.flatnonzero(edge_dist < d_best)
     if near.shape[0] > MAX_PAIR_EDGES:
         near = near[np.argsort(edge_dist[near], kind="mergesort")[:MAX_PAIR_EDGES]]
-    if near.shape[0] >= 2:
-        pts = _edge_pairs(a, e, en, near)
-        n_cand += 2 * pts.shape[0]
-        ps = _sorted_rows(pts, pts.shape[0], vdx, vdy, d_best, u, full, half, dlx, dly, drx, dry)
-        kp = _first_free(ps, ps.shape[0], nrm, off, starts, covered, last)
-        if kp >= 0:
-            best = ps[kp].copy()
-    if best.shape[0]:
-        v_r, active, ttc = _done(best[0], best[1], vd, normals, offsets, kept, p_rel, v_o, radius, u, 0.0, False)
-        return v_r, active, False, n_cand, ttc
-
-    # no exact candidate is free: the sampled ring, then max time to first contact (boxed in)
-    ring = _ring_points(vdx, vdy, u, heading, ring_y, ring_speeds)
-    n_cand += ring.shape[0]
-    rs = _sorted_rows(ring, ring.shape[0], vdx, vdy, np.inf, u, full, half, dlx, dly, drx, dry)
-    kr = _first_free(rs, rs.shape[0], nrm, off, starts, covered, last)
-    if kr >= 0:
-        v_r, active, ttc = _done(rs[kr, 0], rs[kr, 1], vd, normals, offsets, kept, p_rel, v_o, radius, u, 0.0,
-                                 False)
-        return v_r, active, False, n_cand, ttc
-    nc = min(srt.shape[0], MAX_PAIR_EDGES)
-    pool = np.zeros((max(rs.shape[0] + nc, 1), 2))
-    for i in range(rs.shape[0]):
-        pool[i, 0] = rs[i, 0]
-        pool[i, 1] = rs[i, 1]
-    for i in range(nc):
-        pool[rs.shape[0] + i, 0] = srt[i, 0]
-        pool[rs.shape[0] + i, 1] = srt[i, 1]
-    pick, ttc = _boxed_pick(pool, vdx, vdy, p_rel, v_o, radius, u)
-    v_r, active, ttc = _done(pool[pick, 0], pool[pick, 1], vd, normals, offsets, kept, p_rel, v_o, radius, u, ttc,
-                             True)
-    return v_r, active, True, n_cand, ttc
+    if near.shape[0] < 2:
+        return np.zeros((0, 2)), 0
+    pts = _edge_pairs(a, e, en, near)
+    ps = _sorted_rows(pts, pts.shape[0], vdx, vdy, d_best, u, s >= math.pi, s <= 0.5 * math.pi,
+                      math.cos(heading - s), math.sin(heading - s), math.cos(heading + s), math.sin(heading + s))
+    return ps, 2 * pts.shape[0]
 
 
-# ------------------------------------------------------------------------------------ the whole tick
+@njit
+def ring_candidates(vd, u, heading, s, ring_y, ring_speeds):
+    """The fallback ring (no exact candidate free): reachable ring points sorted nearest first, and how many."""
+    ring = _ring_points(vd[0], vd[1], u, heading, ring_y, ring_speeds)
+    rs = _sorted_rows(ring, ring.shape[0], vd[0], vd[1], np.inf, u, s >= math.pi, s <= 0.5 * math.pi,
+                      math.cos(heading - s), math.sin(heading - s), math.cos(heading + s), math.sin(heading + s))
+    return rs, ring.shape[0]
 
 
-@njit(cache=True)
-def avoid_kernel(own_p, own_v, v_d, psi, r_own, u_max, tp, tv, tr, rprm, tprm, expand, ring_y, ring_speeds):
-    """tvo.avoid without a candidate filter: risk (Eqs 1-8) -> obstacles (Eqs 9-14) -> selection (Eq 15), one call.
+@njit
+def ttc_matrix(v, p_rel, v_o, radius):
+    """(M, N) first t ≥ 0 with |p_rel − (v − v_o) t| = R (TTC_NEVER: never; 0 when within R and closing)."""
+    m = v.shape[0]
+    n = p_rel.shape[0]
+    out = np.empty((m, n))
+    for i in range(m):
+        for j in range(n):
+            out[i, j] = ttc_one(v[i, 0], v[i, 1], p_rel[j, 0], p_rel[j, 1], v_o[j, 0], v_o[j, 1], radius[j])
+    return out
 
-    Returns (finite, p_rel, radius_sum, risk rows, the obstacles_kernel arrays, the select_kernel fields);
-    ``finite`` is False (and nothing else computed) when an input is NaN or infinite.
-    """
-    n = tp.shape[0]
-    finite = math.isfinite(psi + r_own + u_max)
-    for i in range(2):
-        finite = finite and math.isfinite(own_p[i]) and math.isfinite(own_v[i]) and math.isfinite(v_d[i])
+
+@njit
+def inside(v, normals, offsets):
+    """(M, N) bool: rows of v strictly inside each obstacle (n_k·v < c_k for every edge k)."""
+    m = v.shape[0]
+    n = offsets.shape[0]
+    out = np.empty((m, n), dtype=np.bool_)
+    for i in range(m):
+        for o in range(n):
+            out[i, o] = _max_viol(v[i, 0], v[i, 1], normals, offsets, o) < 0.0
+    return out
+
+
+# ------------------------------------------------------------- batched stages (the public per-equation API)
+
+
+@njit
+def tvo_polygons(p_rel, radius_sum, kappa, cap):
+    """tvo_polygon for N targets: (N, CAP_SEGMENTS + 3, 2)."""
+    n = p_rel.shape[0]
+    out = np.empty((n, CAP_SEGMENTS + 3, 2))
     for j in range(n):
-        finite = finite and math.isfinite(tp[j, 0] + tp[j, 1] + tv[j, 0] + tv[j, 1] + tr[j])
-    if not finite:
-        n = 0
-        tv = np.zeros((0, 2))
-    p_rel = np.empty((n, 2))
-    v_rel = np.empty((n, 2))
-    d1 = np.empty(n)
-    d2 = np.empty(n)
-    radius_sum = np.empty(n)
+        tvo_polygon(out[j], p_rel[j, 0], p_rel[j, 1], radius_sum[j], kappa, cap[j], TINY_RANGE, REL_EDGE)
+    return out
+
+
+@njit
+def vb_polygons(v_o, lo, hi, dphi, steps):
+    """vb_polygon for N targets: (N, steps + 3, 2)."""
+    n = v_o.shape[0]
+    out = np.empty((n, steps + 3, 2))
     for j in range(n):
-        p_rel[j, 0] = tp[j, 0] - own_p[0]
-        p_rel[j, 1] = tp[j, 1] - own_p[1]
-        v_rel[j, 0] = own_v[0] - tv[j, 0]
-        v_rel[j, 1] = own_v[1] - tv[j, 1]
-        d1[j] = tr[j] + (r_own + rprm[R_D1_EXTRA])  # Table 1 (risk.d1_d2)
-        d2[j] = max(rprm[R_D2_FACTOR] * d1[j], rprm[R_D2_MIN])
-        radius_sum[j] = r_own + tr[j] + tprm[P_MARGIN]
-    risk = risk_kernel(p_rel, v_rel, d1, d2, rprm[R_FLOOR], rprm[R_W_DCPA], rprm[R_W_TCPA])
-    verts, normals, offsets, tvo, vb, vb_mag, dphi = obstacles_kernel(
-        p_rel, tv, radius_sum, risk[7], risk[0], risk[8], tprm, u_max, expand)
-    v_r, active, boxed, n_cand, ttc = select_kernel(v_d, verts, normals, offsets, p_rel, tv, radius_sum, u_max,
-                                                    psi, tprm[P_SECTOR], ring_y, ring_speeds)
-    return (finite, p_rel, radius_sum, risk, verts, normals, offsets, tvo, vb, vb_mag, dphi, v_r, active, boxed,
-            n_cand, ttc)
+        vb_polygon(out[j], v_o[j, 0], v_o[j, 1], lo[j], hi[j], dphi[j], steps)
+    return out
+
+
+@njit
+def minkowski_sums(a, b):
+    """minkowski for N polygon pairs: (N, Ka, 2), (N, Kb, 2) -> (N, Ka + Kb, 2)."""
+    n = a.shape[0]
+    out = np.empty((n, a.shape[1] + b.shape[1], 2))
+    for j in range(n):
+        minkowski(out[j], a[j], b[j])
+    return out
+
+
+@njit
+def half_planes_rows(poly):
+    """half_planes for N polygons (N, K, 2): normals (N, K, 2), offsets (N, K)."""
+    n, k = poly.shape[0], poly.shape[1]
+    normals = np.empty((n, k, 2))
+    offsets = np.empty((n, k))
+    for j in range(n):
+        half_planes(poly[j], normals[j], offsets[j], EDGE_EPS, REL_EDGE)
+    return normals, offsets
+
+
+@njit
+def expansion_rows(speed, mu, chi, v_rel_norm, prm):
+    """Eqs 12-14 for N targets: rows Δv_o, lo, hi, Δφ of a (4, N) array."""
+    n = speed.shape[0]
+    out = np.empty((4, n))
+    for j in range(n):
+        out[0, j] = magnitude_expansion(speed[j], mu[j], prm)
+        lo, hi = velocity_range(speed[j], mu[j], prm)
+        out[1, j] = lo
+        out[2, j] = hi
+        out[3, j] = direction_expansion(mu[j], chi[j], v_rel_norm[j], prm)
+    return out

@@ -1,7 +1,8 @@
-"""Truncated velocity obstacles, Eqs 9-14 of Qu & Cai (2022), and the avoidance step (Eq 15).
+"""Truncated velocity obstacles, Eqs 9-14 of Qu & Cai (2022), and the whole avoidance step (Eq 15).
 
 All targets at once: every target j gives one convex polygon in own-velocity space (padded arrays of a
-fixed vertex count), built without a Python loop over targets.
+fixed vertex count). The maths is in ``kernels`` (one compiled function per stage); this module is the
+driver and the per-equation API over it.
 
 TVO (Eqs 9-11), in relative-velocity space v_A|B: the cone with apex at the origin tangent to the disc
 H(p_rel, R) (R = r_R + r_o + margin, passed in as ``radius_sum``), truncated at κ by the CHORD between
@@ -19,7 +20,7 @@ Expansion (Eqs 12-14): V_B = {r∠θ : r ∈ [k1|v_o|, k1|v_o| + Δv_o], θ ∈ 
 increasing course). Its containing convex polygon has the outer arc vertices at r_out/cos(δ/2) (step
 δ ≤ arc_step) and the inner ones at the inner arc's ends (the inner chord). The obstacle is
 (TVO ⊕ V_B), computed exactly as the Minkowski sum of two convex polygons by merging edges sorted by
-angle (batched argsort).
+angle.
 """
 
 from __future__ import annotations
@@ -31,9 +32,10 @@ import numpy as np
 
 from companion.config import MethodConfig, TVOConfig
 
-from . import jit
-from .risk import Risk, assess, d1_d2, risk_params
-from .selection import _RING_SPEEDS, Reachable, Selection, ring_offsets, select_velocity
+from . import kernels as K
+from .kernels import CAP_FACTOR, CAP_SEGMENTS, f64
+from .risk import Risk, assess, d1_d2
+from .selection import Reachable, Selection, select_velocity
 
 __all__ = [
     "Obstacles",
@@ -51,14 +53,11 @@ __all__ = [
     "Selection",
     "select_velocity",
     "MODES",
+    "CAP_SEGMENTS",
+    "CAP_FACTOR",
 ]
 
 MODES = ("tvo", "vo", "vo-colregs")
-CAP_SEGMENTS = 4  # far cap of the TVO polygon: 4 edges over the cone's opening 2λ < π
-CAP_FACTOR = 1.25  # cap radius = CAP_FACTOR·(U_max + |V_B|max) (strictly beyond reachable |v_A|B|)
-_EDGE_EPS = 1e-12  # edges shorter than this (m/s) carry no half-plane
-_REL_EDGE = 1e-7  # edges shorter than this fraction of the polygon's size carry no half-plane
-_TINY_RANGE = 1e-9  # m: centres closer than this coincide (p̂ := north)
 
 
 @dataclass(frozen=True)
@@ -89,9 +88,7 @@ class Obstacles:
 
     def inside(self, v) -> np.ndarray:
         """(M, N) bool: velocity rows of ``v`` (M, 2) strictly inside each obstacle."""
-        v = np.asarray(v, dtype=float).reshape(-1, 2)
-        viol = np.einsum("md,nkd->mnk", v, self.normals) - self.offsets[None]
-        return viol.max(axis=2, initial=-np.inf) < 0.0
+        return K.inside(f64(v).reshape(-1, 2), self.normals, self.offsets)
 
 
 @dataclass(frozen=True)
@@ -102,63 +99,8 @@ class AvoidanceResult:
     obstacles: Obstacles
 
 
-def _frame(p_rel):
-    """Unit p̂ along p_rel (north where p_rel = 0), its CCW normal, and |p_rel|."""
-    px, py = p_rel[:, 0], p_rel[:, 1]
-    d = np.hypot(px, py)
-    safe = d > _TINY_RANGE
-    if safe.all():
-        inv = 1.0 / d
-        return px * inv, py * inv, d
-    inv = np.where(safe, 1.0 / np.where(safe, d, 1.0), 0.0)
-    ux = np.where(safe, px * inv, 1.0)
-    uy = py * inv
-    return ux, uy, d
-
-
-def _as_xy(z):
-    """(N, K) complex -> (N, K, 2) float view (x north = real, y east = imaginary)."""
-    return z.view(np.float64).reshape(z.shape + (2,))
-
-
-def _as_complex(poly):
-    """(N, K, 2) float -> (N, K) complex (a view when contiguous)."""
-    poly = np.ascontiguousarray(poly, dtype=float)
-    return poly.view(np.complex128)[..., 0]
-
-
-def _tvo_complex(p_rel, radius_sum, kappa, cap):
-    """tvo_polygons as (N, 4 + CAP_SEGMENTS) complex vertices."""
-    ux, uy, d = _frame(p_rel)
-    n = d.shape[0]
-    far = d > _TINY_RANGE
-    if far.all():
-        sin_l = np.minimum(radius_sum / d, 1.0)
-    else:
-        sin_l = np.where(far, np.minimum(radius_sum / np.where(far, d, 1.0), 1.0), 1.0)
-    cos_l = np.sqrt(np.maximum(1.0 - sin_l * sin_l, 0.0))
-    lam = np.arcsin(sin_l)
-    chord_r = np.sqrt(np.maximum(d * d - radius_sum * radius_sum, 0.0)) / kappa  # |T±|/κ
-    step = (2.0 / CAP_SEGMENTS) * lam
-    cap_r = np.maximum(cap, 2.0 * chord_r) / np.cos(0.5 * step)
-    # a chord too short to have an accurate direction is dropped (apex kept: the polygon only grows)
-    chord_r[chord_r < _REL_EDGE * cap_r] = 0.0
-    k = CAP_SEGMENTS + 3
-    ang = step[:, None] * _arange(CAP_SEGMENTS + 1) - lam[:, None]  # (N, S+1) about p̂
-    ca, sa, radii = np.empty((n, k)), np.empty((n, k)), np.empty((n, k))
-    ca[:, 1:-1] = np.cos(ang)
-    sa[:, 1:-1] = np.sin(ang)
-    ca[:, 0] = ca[:, -1] = cos_l
-    sa[:, -1] = sin_l
-    sa[:, 0] = -sin_l
-    radii[:, 1:-1] = cap_r[:, None]
-    radii[:, 0] = radii[:, -1] = chord_r
-    # rotate (ca, sa) from the p̂ frame to NED: p̂ = (ux, uy), n̂ = (−uy, ux)
-    ux, uy = ux[:, None], uy[:, None]
-    z = np.empty((n, k), dtype=np.complex128)
-    z.real = radii * (ca * ux - sa * uy)
-    z.imag = radii * (ca * uy + sa * ux)
-    return z
+def _rows(n, *xs):
+    return [f64(np.broadcast_to(np.asarray(x, dtype=float), (n,))) for x in xs]
 
 
 def tvo_polygons(p_rel, radius_sum, kappa, cap):
@@ -167,57 +109,33 @@ def tvo_polygons(p_rel, radius_sum, kappa, cap):
     Vertices: chord end T−/κ, far-cap vertices from angle −λ to +λ about p̂ at cap/cos(δ/2), chord
     end T+/κ; λ = asin(R/D) the half cone angle, T± the tangent points at L = sqrt(D² − R²).
     """
-    p_rel = np.asarray(p_rel, dtype=float).reshape(-1, 2)
-    return _as_xy(_tvo_complex(p_rel, np.asarray(radius_sum, dtype=float), kappa, np.asarray(cap, dtype=float)))
+    p_rel = f64(p_rel).reshape(-1, 2)
+    radius_sum, cap = _rows(p_rel.shape[0], radius_sum, cap)
+    return K.tvo_polygons(p_rel, radius_sum, float(kappa), cap)
+
+
+def _expansion(speed, mu, chi, v_rel_norm, cfg: TVOConfig):
+    speed = np.asarray(speed, dtype=float)
+    shape = np.broadcast_shapes(speed.shape, np.shape(mu), np.shape(chi), np.shape(v_rel_norm))
+    n = math.prod(shape)
+    rows = K.expansion_rows(*(f64(np.broadcast_to(np.asarray(x, dtype=float), shape).reshape(n))
+                              for x in (speed, mu, chi, v_rel_norm)), K.tvo_params(cfg))
+    return [r.reshape(shape) if shape else float(r[0]) for r in rows]
 
 
 def magnitude_expansion(speed, mu, cfg: TVOConfig):
     """Eq 12: Δv_o = Λ1 |v_o| (1 − exp(−ρ1 μ_comp))."""
-    return cfg.lambda1 * speed * (1.0 - np.exp(-cfg.rho1 * mu))
+    return _expansion(speed, mu, 0.0, 0.0, cfg)[0]
 
 
 def velocity_range(speed, mu, cfg: TVOConfig):
     """Eq 13: |v'_o| ∈ [k1|v_o|, k1|v_o| + Δv_o], widened to contain |v_o| if include_reported_speed."""
-    lo = cfg.k1 * speed
-    hi = lo + magnitude_expansion(speed, mu, cfg)
-    if cfg.include_reported_speed:
-        lo = np.minimum(lo, speed)
-        hi = np.maximum(hi, speed)
-    return lo, hi
+    return tuple(_expansion(speed, mu, 0.0, 0.0, cfg)[1:3])
 
 
 def direction_expansion(mu, chi, v_rel_norm, cfg: TVOConfig):
-    """Eq 14: Δφ = Λ2 (|v_A|B| > c, |χ| ≤ b); 0 (|v_A|B| > c, |χ| > b); Λ2(1 + k2 μ) (|v_A|B| ≤ c).
-
-    Capped at π so that the V_B polygon stays convex.
-    """
-    fast = np.where(np.abs(chi) <= cfg.b, cfg.lambda2, 0.0)
-    dphi = np.where(v_rel_norm > cfg.c_mps, fast, cfg.lambda2 * (1.0 + cfg.k2 * mu))
-    return np.minimum(dphi, math.pi)
-
-
-def _arc_steps(cfg: TVOConfig) -> int:
-    """Fixed number of outer-arc steps so that δ = Δφ/M ≤ arc_step for the largest Eq 14 value."""
-    dphi_max = min(cfg.lambda2 * max(1.0, 1.0 + cfg.k2), math.pi)
-    return max(1, math.ceil(dphi_max / cfg.arc_step - 1e-9))
-
-
-def _vb_complex(phi, lo, hi, dphi, steps):
-    """vb_polygons as (N, steps + 3) complex vertices, from the reported course φ."""
-    n = phi.shape[0]
-    delta = dphi / steps
-    ang = np.empty((n, steps + 3))
-    ang[:, 1:-1] = phi[:, None] + delta[:, None] * _arange(steps + 1)
-    ang[:, 0] = phi
-    ang[:, -1] = phi + dphi
-    radii = np.empty((n, steps + 3))
-    radii[:, 1:-1] = (hi / np.cos(0.5 * delta))[:, None]
-    radii[:, 0] = lo
-    radii[:, -1] = lo
-    z = np.empty((n, steps + 3), dtype=np.complex128)
-    z.real = radii * np.cos(ang)
-    z.imag = radii * np.sin(ang)
-    return z
+    """Eq 14: Δφ = Λ2 (|v_A|B| > c, |χ| ≤ b); 0 (|v_A|B| > c, |χ| > b); Λ2(1 + k2 μ) (|v_A|B| ≤ c); capped at π."""
+    return _expansion(0.0, mu, chi, v_rel_norm, cfg)[3]
 
 
 def vb_polygons(v_o, lo, hi, dphi, steps):
@@ -225,53 +143,9 @@ def vb_polygons(v_o, lo, hi, dphi, steps):
 
     [lo∠φ, ρ∠φ, ρ∠(φ+δ), …, ρ∠(φ+Δφ), lo∠(φ+Δφ)] with ρ = hi/cos(δ/2), δ = Δφ/steps.
     """
-    v_o = np.asarray(v_o, dtype=float).reshape(-1, 2)
-    phi = np.arctan2(v_o[:, 1], v_o[:, 0])
-    n = phi.shape[0]
-    lo, hi, dphi = (np.broadcast_to(np.asarray(x, dtype=float), (n,)) for x in (lo, hi, dphi))
-    return _as_xy(_vb_complex(phi, lo, hi, dphi, steps))
-
-
-_ARANGE = {}
-
-
-def _arange(k):
-    """Cached float np.arange(k) (read only)."""
-    a = _ARANGE.get(k)
-    if a is None:
-        a = _ARANGE[k] = np.arange(k, dtype=float)
-        a.flags.writeable = False
-    return a
-
-
-def _next(poly):
-    """poly[:, k + 1] cyclically (cheaper than np.roll)."""
-    return np.concatenate([poly[:, 1:], poly[:, :1]], axis=1)
-
-
-def _bottom(z):
-    """Index per row of the lowest (min y, then min x) vertex of complex rows: where a CCW edge walk starts."""
-    y = z.imag
-    low = y <= y.min(axis=1, keepdims=True)
-    return np.argmin(np.where(low, z.real, np.inf), axis=1)
-
-
-def _minkowski_complex(a, b):
-    """minkowski_sum on (N, Ka), (N, Kb) complex vertex rows."""
-    n = a.shape[0]
-    rows = np.arange(n)
-    start = a[rows, _bottom(a)] + b[rows, _bottom(b)]
-    edges = np.concatenate([a[:, 1:], a[:, :1], b[:, 1:], b[:, :1]], axis=1)
-    edges[:, : a.shape[1]] -= a
-    edges[:, a.shape[1] :] -= b
-    ang = np.angle(edges)
-    ang[ang < 0.0] += 2.0 * math.pi  # [0, 2π) like np.mod(·, 2π)
-    order = np.argsort(ang, axis=1, kind="stable")
-    edges = np.take_along_axis(edges, order, axis=1)
-    out = np.empty_like(edges)
-    out[:, 0] = start
-    np.add(start[:, None], np.cumsum(edges[:, :-1], axis=1), out=out[:, 1:])
-    return out
+    v_o = f64(v_o).reshape(-1, 2)
+    lo, hi, dphi = _rows(v_o.shape[0], lo, hi, dphi)
+    return K.vb_polygons(v_o, lo, hi, dphi, int(steps))
 
 
 def minkowski_sum(a, b):
@@ -279,27 +153,7 @@ def minkowski_sum(a, b):
 
     Start at the sum of the two lowest vertices and walk all edges of both sorted by angle in [0, 2π).
     """
-    return _as_xy(_minkowski_complex(_as_complex(a), _as_complex(b)))
-
-
-def _half_planes_complex(z):
-    """half_planes on (N, K) complex rows: normals (N, K) complex, offsets (N, K)."""
-    e = np.concatenate([z[:, 1:], z[:, :1]], axis=1)
-    e -= z
-    length = np.abs(e)
-    xy = _as_xy(z)
-    size = np.abs(xy).max(axis=(1, 2), initial=0.0)[:, None]
-    ok = length > np.maximum(_EDGE_EPS, _REL_EDGE * size)  # dropping a tiny edge only grows the polygon
-    if ok.all():
-        inv = 1.0 / length
-    else:
-        inv = np.where(ok, 1.0 / np.where(ok, length, 1.0), 0.0)
-    e *= -1j
-    e *= inv  # (e_y, −e_x)/|e|
-    offsets = (e.conj() * z).real
-    if not ok.all():
-        offsets[~ok] = np.inf
-    return e, offsets
+    return K.minkowski_sums(f64(a), f64(b))
 
 
 def half_planes(poly):
@@ -308,87 +162,26 @@ def half_planes(poly):
     An edge shorter than 1e-7 of the polygon's extent has no accurate direction; it gets n = 0,
     c = +inf (no constraint): the polygon then extends to its neighbours' lines, never shrinks.
     """
-    normals, offsets = _half_planes_complex(_as_complex(poly))
-    return _as_xy(normals), offsets
-
-
-_PARAMS: dict = {}
-
-
-def tvo_params(cfg: TVOConfig) -> np.ndarray:
-    """The kernels' TVO parameter vector of ``cfg`` (jit.P_* slots), cached per config object."""
-    hit = _PARAMS.get(id(cfg))
-    if hit is None or hit[0] is not cfg:
-        k = jit
-        prm = np.zeros(17)
-        for slot, value in ((k.P_KAPPA, cfg.kappa_s), (k.P_K1, cfg.k1), (k.P_LAMBDA1, cfg.lambda1),
-                            (k.P_RHO1, cfg.rho1), (k.P_INCLUDE, float(bool(cfg.include_reported_speed))),
-                            (k.P_LAMBDA2, cfg.lambda2), (k.P_K2, cfg.k2), (k.P_B, cfg.b), (k.P_C, cfg.c_mps),
-                            (k.P_STEPS, _arc_steps(cfg)), (k.P_MARGIN, cfg.margin_m), (k.P_SECTOR, cfg.sector),
-                            (k.P_CAP_SEGMENTS, CAP_SEGMENTS), (k.P_CAP_FACTOR, CAP_FACTOR), (k.P_TINY, _TINY_RANGE),
-                            (k.P_REL_EDGE, _REL_EDGE), (k.P_EDGE_EPS, _EDGE_EPS)):
-            prm[slot] = value
-        hit = _PARAMS[id(cfg)] = (cfg, prm)
-    return hit[1]
+    return K.half_planes_rows(f64(poly))
 
 
 def expanded_obstacles(
     p_rel, v_o, radius_sum, mu_comp, chi, v_rel_norm, cfg: TVOConfig, u_max, expand=True
 ) -> Obstacles:
     """Eqs 9-14: TVO_κ ⊕ V_B per target in own-velocity space (``expand=False``: TVO shifted by v_o)."""
-    p_rel = np.asarray(p_rel, dtype=float).reshape(-1, 2)
+    p_rel = f64(p_rel).reshape(-1, 2)
     n = p_rel.shape[0]
-    v_o = np.asarray(v_o, dtype=float).reshape(n, 2)
-    radius_sum = np.asarray(radius_sum, dtype=float)
-    radius_sum = radius_sum.reshape(n) if radius_sum.size == n else np.full(n, float(radius_sum))
-    kappa = float(cfg.kappa_s)
-    if jit.ENABLED:  # the same construction fused per target (kernels.obstacles_kernel)
-        f64 = jit.f64
-        if expand:
-            mu, chi, vrn = f64(mu_comp, (n,)), f64(chi, (n,)), f64(v_rel_norm, (n,))
-        else:
-            mu = chi = vrn = np.zeros(n)
-        p_rel, v_o, radius_sum = f64(p_rel), f64(v_o), f64(radius_sum)
-        verts, normals, offsets, tvo, vb, vb_mag, dphi = jit.kernels().obstacles_kernel(
-            p_rel, v_o, radius_sum, mu, chi, vrn, tvo_params(cfg), float(u_max), bool(expand))
-        return Obstacles(vertices=verts, counts=np.full(n, verts.shape[1], dtype=np.int64), normals=normals,
-                         offsets=offsets, tvo=tvo, vb=vb, vb_mag=vb_mag, delta_phi=dphi, p_rel=p_rel, v_o=v_o,
-                         radius_sum=radius_sum.copy(), kappa=kappa)
-    vox, voy = v_o[:, 0], v_o[:, 1]
-    speed = np.hypot(vox, voy)
+    v_o = f64(v_o, (n, 2))
+    radius_sum = f64(radius_sum, (n,)).copy()
     if expand:
-        mu = np.asarray(mu_comp, dtype=float).reshape(n)
-        lo, hi = velocity_range(speed, mu, cfg)
-        dphi = direction_expansion(mu, np.asarray(chi, dtype=float).reshape(n), np.asarray(v_rel_norm).reshape(n), cfg)
-        steps = _arc_steps(cfg)
-        vb_z = _vb_complex(np.arctan2(voy, vox), lo, hi, dphi, steps)
-        vb_max = hi / np.cos(0.5 * dphi / steps)
+        mu, chi, vrn = f64(mu_comp, (n,)), f64(chi, (n,)), f64(v_rel_norm, (n,))
     else:
-        lo = hi = speed
-        dphi = np.zeros(n)
-        vb_z = (vox + 1j * voy)[:, None]
-        vb_max = speed
-    cap = CAP_FACTOR * (float(u_max) + vb_max) + radius_sum / kappa
-    tvo_z = _tvo_complex(p_rel, radius_sum, kappa, cap)
-    verts_z = _minkowski_complex(tvo_z, vb_z) if expand else tvo_z + vb_z
-    normals_z, offsets = _half_planes_complex(verts_z)
-    vb_mag = np.empty((n, 2))
-    vb_mag[:, 0] = lo
-    vb_mag[:, 1] = hi
-    return Obstacles(
-        vertices=_as_xy(verts_z),
-        counts=np.full(n, verts_z.shape[1], dtype=np.int64),
-        normals=_as_xy(normals_z),
-        offsets=offsets,
-        tvo=_as_xy(tvo_z),
-        vb=_as_xy(vb_z),
-        vb_mag=vb_mag,
-        delta_phi=dphi,
-        p_rel=p_rel,
-        v_o=v_o,
-        radius_sum=radius_sum.copy(),
-        kappa=kappa,
-    )
+        mu = chi = vrn = np.zeros(n)
+    verts, normals, offsets, tvo, vb, vb_mag, dphi = K.obstacles(p_rel, v_o, radius_sum, mu, chi, vrn,
+                                                                 K.tvo_params(cfg), float(u_max), bool(expand))
+    return Obstacles(vertices=verts, counts=np.full(n, verts.shape[1], dtype=np.int64), normals=normals,
+                     offsets=offsets, tvo=tvo, vb=vb, vb_mag=vb_mag, delta_phi=dphi, p_rel=p_rel, v_o=v_o,
+                     radius_sum=radius_sum, kappa=float(cfg.kappa_s))
 
 
 def _finite(name, x):
@@ -407,13 +200,10 @@ def avoid(
     guidance velocity. ``mode``: "tvo" (expanded obstacles, Eq 14 COLREGS preference), "vo" (plain
     TVO shifted by v_o), "vo-colregs" (as "vo"; the caller passes the hard COLREGS ``candidate_filter``).
     A filter given with another mode is applied too. Raises ValueError on NaN/inf input or a bad mode.
+    The same stages ``Pipeline.decide`` calls (without its COLREGS book, stand-on, transition and hysteresis).
     """
     if mode not in MODES:
         raise ValueError(f"avoid: mode {mode!r} is not one of {', '.join(MODES)}")
-    if candidate_filter is None and jit.ENABLED:
-        res = _avoid_compiled(own_p, own_v, own_psi, r_own, tgt, v_d, method_cfg, u_max, mode)
-        if res is not None:
-            return res
     own_p = np.asarray(own_p, dtype=float).reshape(2)
     own_v = np.asarray(own_v, dtype=float).reshape(2)
     v_d = np.asarray(v_d, dtype=float).reshape(2)
@@ -440,31 +230,3 @@ def avoid(
     reachable = Reachable(u_max=u_max, heading=own_psi, sector_half_width=tcfg.sector)
     sel = select_velocity(v_d, obstacles, reachable, candidate_filter)
     return AvoidanceResult(v_r=sel.v_r, selection=sel, risk=risk, obstacles=obstacles)
-
-
-def _avoid_compiled(own_p, own_v, own_psi, r_own, tgt, v_d, method_cfg: MethodConfig, u_max, mode):
-    """avoid() without a candidate filter in one compiled call (kernels.avoid_kernel); None on bad input.
-
-    The numpy path then reports the bad input with its error message.
-    """
-    f64 = jit.f64
-    own_psi, r_own, u_max = float(own_psi), float(r_own), float(u_max)
-    if u_max < 0.0 or r_own < 0.0:
-        return None
-    tp = f64(tgt.p).reshape(-1, 2)
-    n = tp.shape[0]
-    tv, tr = f64(tgt.v, (n, 2)), f64(tgt.radius, (n,))
-    tcfg = method_cfg.tvo
-    (finite, p_rel, radius_sum, risk, verts, normals, offsets, tvo_, vb, vb_mag, dphi, v_r, active, boxed, n_cand,
-     ttc) = jit.kernels().avoid_kernel(f64(own_p, (2,)), f64(own_v, (2,)), f64(v_d, (2,)), own_psi, r_own, u_max, tp, tv,
-                                 tr, risk_params(method_cfg.risk), tvo_params(tcfg), mode == "tvo",
-                                 ring_offsets(tcfg.sector), _RING_SPEEDS)
-    if not finite:
-        return None
-    risk = Risk(chi=risk[0], dcpa=risk[1], tcpa=risk[2], mu_dcpa=risk[3], mu_tcpa=risk[4], t1=risk[5], t2=risk[6],
-                mu_comp=risk[7], v_rel_norm=risk[8])
-    obstacles = Obstacles(vertices=verts, counts=np.full(n, verts.shape[1], dtype=np.int64), normals=normals,
-                          offsets=offsets, tvo=tvo_, vb=vb, vb_mag=vb_mag, delta_phi=dphi, p_rel=p_rel, v_o=tv,
-                          radius_sum=radius_sum, kappa=float(tcfg.kappa_s))
-    sel = Selection(v_r=v_r, active=active, boxed_in=bool(boxed), candidates=int(n_cand), ttc=float(ttc))
-    return AvoidanceResult(v_r=v_r, selection=sel, risk=risk, obstacles=obstacles)

@@ -1,0 +1,111 @@
+"""Every call path of ``Pipeline`` selects through the one implementation of Eq 15 (issue 11).
+
+The selection driver runs the compiled stages of ``companion.core.kernels``: every ``select_velocity`` call
+starts with ``kernels.prepare`` (the free test's half-planes) and, with a candidate filter, tests candidates with
+``kernels.free_mask``. The stages are wrapped with counters and lockstep runs drive the pipeline through its
+paths: the plain selection, the transition check (``_select``), the side hysteresis (``_keep_exits``), the
+COLREGS hard filter (vo-colregs) and the pivot (``_pivot``, whole-disc reachable set). A path that selected
+with other code (a second implementation, as the numpy twin of the filtered selections was until issue 11)
+would make a selection without a ``prepare`` call, or a filtered one without ``free_mask``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from companion.core import kernels, pipeline, selection
+from companion.core.transition import TransitionCheck
+
+
+@pytest.fixture
+def spy(monkeypatch):
+    calls = {"prepare": 0, "free_mask": 0, "first_free": 0}
+    log = []
+
+    def counting(name):
+        real = getattr(kernels, name)
+
+        def wrapper(*a, **kw):
+            calls[name] += 1
+            return real(*a, **kw)
+
+        monkeypatch.setattr(kernels, name, wrapper)
+
+    for name in calls:
+        counting(name)
+    real_select = selection.select_velocity
+
+    def select(v_d, obstacles, reachable, candidate_filter=None):
+        before = dict(calls)
+        sel = real_select(v_d, obstacles, reachable, candidate_filter)
+        log.append((_kind(candidate_filter, reachable), {k: calls[k] - before[k] for k in calls}, sel))
+        return sel
+
+    monkeypatch.setattr(pipeline, "select_velocity", select)
+    return log
+
+
+def _kind(f, reachable):
+    if reachable.sector_half_width >= math.pi:
+        return "pivot"
+    if f is None:
+        return "plain"
+    if isinstance(f, TransitionCheck):
+        return "transition"
+    name = getattr(f, "__name__", "")
+    if name == "same_exits":
+        return "hysteresis"
+    if name == "<lambda>":
+        return "transition+colregs"
+    return "colregs"
+
+
+def _run(name, mode, duration):
+    from sitl.runner import run_lockstep
+    from sitl.scenario import load_scenario
+
+    run_lockstep(load_scenario(name), mode, duration_s=duration, stop_at_goal=False)
+
+
+def _check(log):
+    assert log
+    for kind, delta, sel in log:
+        assert delta["prepare"] == 1, (kind, delta)  # each selection ran the one driver exactly once
+        if kind != "plain" and kind != "pivot" and sel.candidates > 1:
+            assert delta["free_mask"] >= 1, (kind, delta)  # the filtered free test is the compiled one
+    return {kind for kind, _d, _s in log}
+
+
+@pytest.mark.slow
+def test_tvo_paths_select_through_the_compiled_stages(spy):
+    _run("fig08_head_on", "tvo", 90.0)
+    kinds = _check(spy)
+    assert {"plain", "transition", "hysteresis"} <= kinds, kinds
+
+
+@pytest.mark.slow
+def test_vo_colregs_paths_select_through_the_compiled_stages(spy):
+    _run("fig09_cross_fast", "vo-colregs", 80.0)
+    kinds = _check(spy)
+    assert {"plain", "colregs"} <= kinds, kinds
+
+
+def test_pivot_selects_through_the_compiled_stages(spy):
+    from companion.config import load_boat, load_method
+    from companion.core.guidance import Route
+    from companion.core.risk import assess, d1_d2
+    from companion.core.tvo import expanded_obstacles
+
+    cfg, boat = load_method("paper"), load_boat("paper_usv")
+    pl = pipeline.Pipeline(cfg, boat, Route([[0.0, 0.0], [-100.0, 0.0]]))
+    p, v, r = np.array([[-6.0, 1.0]]), np.array([[0.3, 0.0]]), np.array([2.0])
+    d1, d2 = d1_d2(boat.hull.radius_m, r, cfg.risk)
+    risk = assess(p, -v, d1, d2, cfg.risk)
+    obs = expanded_obstacles(p, v, boat.hull.radius_m + r + cfg.tvo.margin_m, risk.mu_comp, risk.chi,
+                             risk.v_rel_norm, cfg.tvo, boat.limits.top_speed_mps)
+    reach = selection.Reachable(boat.limits.top_speed_mps, 0.0, math.radians(60.0))  # a sector, not the disc
+    pl._pivot(np.array([-0.5, 0.0]), obs, reach, None)  # v_d abaft the sector: the whole disc is searched
+    assert _check(spy) == {"pivot"}
