@@ -77,6 +77,15 @@ def add_arguments(ap) -> None:
                     help="simulated RC receiver: channel CH reads PWM µs (e.g. an operator switch), repeatable")
     ap.add_argument("--print-state", type=float, default=0.0, metavar="SECONDS",
                     help="print the true state as a JSON line every SECONDS of simulated time")
+    ap.add_argument("--signing-key", metavar="FILE",
+                    help="MAVLink2 signing with the 32-byte key in FILE (raw or 64 hex characters, mode 0600): "
+                         "everything sent is signed, unsigned frames are rejected (except RADIO_STATUS)")
+    ap.add_argument("--signing-link-id", type=int, default=0, choices=range(256), metavar="N",
+                    help="signing link id of the vehicle's frames (0-255, default 0)")
+    ap.add_argument("--sysid-enforce", type=int, default=1, choices=(0, 1),
+                    help="1 (default): accept MAVLink only from the vehicle's own sysid (a companion) and the GCS "
+                         "sysid (MAV_GCS_SYSID), as ArduPilot with MAV_OPTIONS bit 0 / SYSID_ENFORCE = 1; 0: from "
+                         "any sysid (ArduPilot's factory default). RC overrides: GCS sysid only, always")
 
 
 def run_vehicle(args) -> int:
@@ -84,12 +93,22 @@ def run_vehicle(args) -> int:
         host, _, port = s.rpartition(":")
         return host or "127.0.0.1", int(port)
 
+    key = None
+    if args.signing_key:
+        from companion.links.mavlink_signing import SigningKeyError, load_signing_key
+
+        try:
+            key = load_signing_key(args.signing_key)
+        except SigningKeyError as exc:
+            print(f"sitl vehicle: --signing-key: {exc}", file=sys.stderr)
+            return 2
     world = build_world(args)
     dt = args.dt if args.dt is not None else (world.scenario.dt_s if isinstance(world, ScenarioWorld) else 0.02)
     server = VehicleServer(world, args.out or ["udpout:127.0.0.1:14550", "udpout:127.0.0.1:14551"],
                            speedup=args.speedup, dt=dt, legacy=args.legacy_firmware,
                            ais_udp=[addr(s) for s in (args.ais_udp or [])], print_state_s=args.print_state,
-                           wait_driven=args.start_when_driven, record=args.record)
+                           wait_driven=args.start_when_driven, record=args.record, signing_key=key,
+                           signing_link_id=args.signing_link_id, sysid_enforce=bool(args.sysid_enforce))
 
     for spec in args.rc or []:
         ch, _, pwm = spec.partition("=")
@@ -108,7 +127,8 @@ def run_vehicle(args) -> int:
     finally:
         server.close()
     print(f"sitl vehicle: stopped at t = {server.t:.2f} s (world {server.world_time:.2f} s); longest step "
-          f"{server.max_step_wall * 1000:.1f} ms wall, fell behind {server.lagging} times", file=sys.stderr, flush=True)
+          f"{server.max_step_wall * 1000:.1f} ms wall, fell behind {server.lagging} times; rejected "
+          f"{server.rejected_text()}", file=sys.stderr, flush=True)
     return 0
 
 

@@ -15,6 +15,7 @@ os.environ.setdefault("MAVLINK20", "1")
 from pymavlink import mavutil  # noqa: E402
 
 from companion.core.geometry import geodetic_to_ned  # noqa: E402
+from companion.links.mavlink_signing import bad_data_reason  # noqa: E402
 
 from . import vehicle_modes as vm  # noqa: E402
 from .vehicle_modes import MissionItem  # noqa: E402
@@ -61,10 +62,29 @@ class InboundHandlers:
         ts = getattr(msg, "target_system", 0)
         return ts in (0, self.sysid)
 
+    def _accept_packet(self, msg) -> bool:
+        """ArduPilot's GCS_MAVLINK::accept_packet: own sysid, the GCS sysid and RADIO / RADIO_STATUS always;
+        any other sysid only with sysid enforcement off (MAV_OPTIONS bit 0; SYSID_ENFORCE on Rover <= 4.6)."""
+        src = msg.get_srcSystem()
+        if src in (self.sysid, self.ap.gcs_sysid):
+            return True
+        if msg.get_msgId() in (mav.MAVLINK_MSG_ID_RADIO, mav.MAVLINK_MSG_ID_RADIO_STATUS):
+            return True
+        p = self.ap.params
+        return not int(p.get("MAV_OPTIONS", p.get("SYSID_ENFORCE", 0.0))) & 1
+
     def _handle(self, ep: _Endpoint, msg) -> None:
         t = msg.get_type()
         self.counts[t] = self.counts.get(t, 0) + 1
-        if t != "BAD_DATA" and not hasattr(msg, "target_system") and len(self.endpoints) > 1:
+        if t == "BAD_DATA":
+            reason = bad_data_reason(msg)
+            if reason is not None and reason != "bad_data":
+                self.rejected[reason] += 1
+            return
+        if not self._accept_packet(msg):
+            self.rejected["other_sysid"] += 1
+            return
+        if not hasattr(msg, "target_system") and len(self.endpoints) > 1:
             self._forward(ep, msg)
         h = getattr(self, "_on_" + t.lower(), None)
         if h is not None and (t == "HEARTBEAT" or self._for_us(msg)):

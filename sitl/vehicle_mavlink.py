@@ -14,12 +14,14 @@ import os
 import socket
 import sys
 import time
+from collections import Counter
 from collections.abc import Callable, Sequence
 
 os.environ.setdefault("MAVLINK20", "1")
 from pymavlink import mavutil  # noqa: E402
 
 from companion.core.geometry import ned_to_geodetic  # noqa: E402
+from companion.links.mavlink_signing import setup_signing  # noqa: E402
 
 from . import vehicle_modes as vm  # noqa: E402
 from .vehicle_handlers import DEFAULT_INTERVAL_S, STREAMED, InboundHandlers, _Endpoint, _Upload  # noqa: E402
@@ -58,6 +60,14 @@ class VehicleServer(InboundHandlers):
     the vehicle is armed and driven — an RC override, a GUIDED target or AUTO. World time (``world_time``,
     the truth record, ``run(duration)``) starts then, so a run over MAVLink starts like a lockstep run.
     ``record``: JSON lines of the true own ship and traffic every ``log_dt_s`` of world time (sitl/truth_log.py).
+
+    Who may talk to it (ArduPilot's ``GCS_MAVLINK::accept_packet``): packets from its own sysid (a
+    companion computer), from the GCS sysid (MAV_GCS_SYSID, ≤ 4.6 SYSID_MYGCS) and RADIO / RADIO_STATUS are
+    always accepted; from any other sysid only when sysid enforcement is off (MAV_OPTIONS bit 0, ≤ 4.6
+    SYSID_ENFORCE). ArduPilot ships with enforcement off; this vehicle defaults to ``sysid_enforce=True``
+    (``--sysid-enforce 0`` for ArduPilot's default). RC overrides come from the GCS sysid only, always
+    (sitl/vehicle_modes.py). ``signing_key`` (32 bytes): MAVLink2 signing on every endpoint, unsigned frames
+    rejected except RADIO_STATUS (as ArduPilot); ``rejected`` counts what was dropped, per reason.
     """
 
     sysid = 1
@@ -65,13 +75,18 @@ class VehicleServer(InboundHandlers):
 
     def __init__(self, world: World, endpoints: Sequence[str], *, speedup: float = 1.0, dt: float = 0.02,
                  legacy: bool = False, ais_udp: Sequence[tuple[str, int]] = (), print_state_s: float = 0.0,
-                 out: Callable[[str], None] | None = None, wait_driven: bool = False, record: str | None = None):
+                 out: Callable[[str], None] | None = None, wait_driven: bool = False, record: str | None = None,
+                 signing_key: bytes | None = None, signing_link_id: int = 0, sysid_enforce: bool = True):
         if speedup <= 0 or dt <= 0:
             raise ValueError("speedup and dt must be > 0")
         self.world = world
         self.urls = list(endpoints)
         self.speedup, self.dt, self.legacy = float(speedup), float(dt), bool(legacy)
         self.ap = RoverAutopilot(params=vm.default_params(world.wp_speed, legacy=legacy))
+        self.ap.params["SYSID_ENFORCE" if legacy else "MAV_OPTIONS"] = 1.0 if sysid_enforce else 0.0
+        self._signing_key = signing_key
+        self.signing_link_id = int(signing_link_id)
+        self.rejected: Counter[str] = Counter()  # reason -> frames dropped (other_sysid, unsigned, replayed, ...)
         self.t = 0.0  # simulation time, s
         self.endpoints: list[_Endpoint] = []
         self.intervals: dict[int, float] = {}  # msg id -> s (<= 0: off)
@@ -119,6 +134,9 @@ class VehicleServer(InboundHandlers):
         for url in self.urls:
             conn = mavutil.mavlink_connection(url, source_system=self.sysid, source_component=self.compid,
                                               autoreconnect=True)
+            if self._signing_key is not None:
+                setup_signing(conn, self._signing_key, self.signing_link_id, self._count_rejected,
+                              allow_unsigned=lambda _mav, msg_id: msg_id == mav.MAVLINK_MSG_ID_RADIO_STATUS)
             self.endpoints.append(_Endpoint(url, conn))
         if self.ais_udp:
             self._ais_sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -145,6 +163,13 @@ class VehicleServer(InboundHandlers):
 
     def stop(self) -> None:
         self._stop = True
+
+    def _count_rejected(self, reason: str) -> None:
+        self.rejected[reason] += 1
+
+    def rejected_text(self) -> str:
+        """``unsigned 3, other_sysid 1`` (or ``none``): what the vehicle dropped, for its exit line."""
+        return ", ".join(f"{k} {v}" for k, v in sorted(self.rejected.items())) or "none"
 
     def banner(self) -> list[str]:
         lat, lon, _h = self.world.origin

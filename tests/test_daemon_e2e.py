@@ -304,7 +304,7 @@ def test_on_risk_takeover_and_hand_back_to_the_mission(tmp_path):
     try:
         # a mission of three waypoints north (seq 0 is home, as ArduPilot keeps it)
         wps = [ned_to_geodetic(n, 0.0, ORIGIN) for n in (60.0, 400.0, 600.0)]
-        with MavlinkLink(MavlinkConfig(connection=f"udpin:127.0.0.1:{uport}", sysid=250, compid=190)) as gcs:
+        with MavlinkLink(MavlinkConfig(connection=f"udpin:127.0.0.1:{uport}", sysid=255, compid=190)) as gcs:
             gcs.wait_heartbeat(10.0)
             items = [waypoint(0, *ORIGIN[:2])] + [waypoint(i + 1, float(a), float(b)) for i, (a, b) in enumerate(wps)]
             assert gcs.upload_mission(items)

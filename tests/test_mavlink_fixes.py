@@ -35,9 +35,10 @@ def test_poll_zero_drains_without_blocking():
         selects = []
         real_select = link.conn.select
         link.conn.select = lambda timeout: selects.append(timeout) or real_select(timeout)
+        # the heartbeat first: the link accepts nothing before the autopilot's heartbeat has locked it
+        tx.mav.heartbeat_send(mav.MAV_TYPE_SURFACE_BOAT, mav.MAV_AUTOPILOT_ARDUPILOTMEGA, 0, 4, 0)
         for i in range(20):
             tx.mav.global_position_int_send(i, 599000000 + i, 107000000, 0, 0, 100, 0, 0, 0)
-        tx.mav.heartbeat_send(mav.MAV_TYPE_SURFACE_BOAT, mav.MAV_AUTOPILOT_ARDUPILOTMEGA, 0, 4, 0)
         time.sleep(0.05)  # let loopback deliver
         assert link.drain() == 21  # every waiting message, in one call
         assert link.last["GLOBAL_POSITION_INT"][1].time_boot_ms == 19

@@ -14,10 +14,11 @@ MAV_TYPE_ONBOARD_CONTROLLER; the setpoint streams live in `companion.links.mavli
 
 from __future__ import annotations
 
+import logging
 import math
 import os
 import time
-from collections import deque
+from collections import Counter, deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
@@ -29,7 +30,13 @@ from companion.config import ConfigError, _p, build  # noqa: E402
 from companion.core.geometry import geodetic_to_ned, wrap_angle  # noqa: E402
 from companion.core.types import OwnState, TargetReport  # noqa: E402
 
+from .mavlink_signing import SigningKeyError, bad_data_reason, guard_signature_check, load_signing_key  # noqa: E402
+from .mavlink_udp import BindError, LockedUdpIn, ReceiveBudget  # noqa: E402
+
 mav = mavutil.mavlink
+log = logging.getLogger("companion.mavlink")
+REJECT_LOG_INTERVAL_US = 60_000_000  # each rejection reason is logged at most once a minute
+ALL_INTERFACES = ("0.0.0.0", "", "::", "*")
 
 # ArduPilot Rover custom_mode numbers.
 ROVER_MODES = {"MANUAL": 0, "ACRO": 1, "STEERING": 3, "HOLD": 4, "LOITER": 5, "FOLLOW": 6, "SIMPLE": 7,
@@ -75,12 +82,26 @@ class MavlinkConfig:
     origin_lon_deg: float | None = _p("deg", -180.0, 180.0, default=None)
     origin_h_m: float = _p("m", default=0.0)
     own_mmsi: int | None = _p("-", 0, 999_999_999, default=None)  # dropped from AIS_VESSEL
+    # link hygiene (docs/mavlink.md "Link hygiene"): udpin re-locks onto a new address after this silence
+    relock_silence_s: float = _p("s", 0.0, lo_open=True, default=5.0)
+    # what one poll(0) may spend: datagrams (udpin) or messages, bytes, milliseconds; the rest waits
+    poll_max_datagrams: int = _p("-", 1, default=500)
+    poll_max_bytes: int = _p("B", 1024, default=262_144)
+    poll_budget_ms: float = _p("ms", 0.0, lo_open=True, default=3.0)
+    # MAVLink2 signing: a 32-byte key file (raw or 64 hex characters, mode 0600); None: no signing
+    signing_key_file: str | None = None
+    signing_link_id: int = _p("-", 0, 255, default=1)
 
     @staticmethod
     def from_table(table: dict, prefix: str = "mavlink.") -> MavlinkConfig:
         cfg = build(MavlinkConfig, table, prefix)
         if (cfg.origin_lat_deg is None) != (cfg.origin_lon_deg is None):
             raise ConfigError(f"{prefix}origin_lat_deg/origin_lon_deg: give both or neither")
+        if cfg.signing_key_file is not None:
+            try:
+                load_signing_key(cfg.signing_key_file)  # checked now, read again at open(); never kept here
+            except SigningKeyError as exc:
+                raise ConfigError(f"{prefix}signing_key_file: {exc}") from None
         return cfg
 
     @property
@@ -158,27 +179,78 @@ def _text(v: Any) -> str:
     return str(v).rstrip("\x00")
 
 
+def is_autopilot_heartbeat(msg: Any) -> bool:
+    """A HEARTBEAT from an autopilot (not a ground station, companion or other non-autopilot component)."""
+    return (msg.get_type() == "HEARTBEAT" and msg.autopilot != mav.MAV_AUTOPILOT_INVALID
+            and msg.type not in (mav.MAV_TYPE_GCS, mav.MAV_TYPE_ONBOARD_CONTROLLER))
+
+
+def rejected_text(counts: Counter[str]) -> str:
+    """``mavlink.bad_data 3, mavlink.other_sysid 12`` (sorted by key; ``none`` when empty)."""
+    return ", ".join(f"{k} {v}" for k, v in sorted(counts.items())) or "none"
+
+
+def split_udp_listen(connection: str) -> tuple[str, int] | None:
+    """(host, port) of a listening UDP connection string (``udpin:HOST:PORT`` or ``udp:HOST:PORT``), else None."""
+    kind, _, rest = connection.partition(":")
+    if kind not in ("udpin", "udp") or not rest:
+        return None
+    host, sep, port = rest.rpartition(":")
+    try:
+        port_n = int(port)
+    except ValueError:
+        port_n = -1
+    if not sep or not 0 <= port_n <= 65535:
+        raise MavlinkError(f"{connection}: expected udpin:HOST:PORT with a port 0-65535")
+    return host, port_n
+
+
 class MavlinkLink:
-    """One pymavlink connection to one autopilot."""
+    """One pymavlink connection to one autopilot.
+
+    **What is accepted** (docs/mavlink.md "Link hygiene"): the link locks onto one autopilot — the
+    configured ``target_sysid`` (0: the sysid of the first valid autopilot HEARTBEAT) and
+    ``target_compid`` — and every message from any other system or component is rejected before anything
+    is stored (``last``, ``heartbeat``, position, RC, …) or any waiter sees it. On a listening UDP socket
+    (``udpin:``) the link also locks onto the address that heartbeat came from (`LockedUdpIn`): only that
+    address is parsed and only it is ever sent to, until it has been silent for ``relock_silence_s``.
+    With ``signing_key_file`` every frame must be signed with the key (pymavlink signing).
+
+    **Rejections** are counted in ``rejected`` (a `collections.Counter`, the link's counters for the status
+    line, the exit line and ``--stats``), keyed ``"mavlink.<reason>"``:
+
+    - ``bad_data``: bytes that are no valid MAVLink frame (bad CRC, bad prefix, truncated) from the
+      autopilot's stream, or from a sender parsed before the lock;
+    - ``other_sysid``: a valid frame from another system or component than the locked autopilot;
+    - ``other_address``: a datagram from another address than the locked one (udpin; dropped unparsed);
+    - ``unlocked``: a valid frame before the lock (nothing is accepted until the autopilot's heartbeat);
+    - ``unsigned`` / ``replayed`` / ``bad_signature``: signing on, and the frame is not signed, carries a
+      timestamp its stream has already passed, or its signature does not match the key;
+    - ``budget``: polls cut short by the per-poll budget (the rest waits in the socket for the next poll).
+
+    Each reason is logged when first seen and then at most once a minute, with the count since.
+    """
 
     def __init__(self, cfg: MavlinkConfig, *, clock: Callable[[], int] = _monotonic_us,
                  on_message: Callable[[Any, int], None] | None = None):
         self.cfg = cfg
         self.clock = clock
-        self.on_message = on_message  # every received message with its receive time (recorder)
+        self.on_message = on_message  # every accepted message with its receive time (recorder)
         self.conn: Any = None
         self.origin = cfg.origin
         self.target_system = cfg.target_sysid
         self.target_component = cfg.target_compid
         self.heartbeat: Heartbeat | None = None
         self.gps: GpsStatus | None = None
-        self.last: dict[str, tuple[int, Any]] = {}  # type -> (t_rx_us, msg)
+        self.last: dict[str, tuple[int, Any]] = {}  # type -> (t_rx_us, msg), from the locked autopilot only
         self.statustexts: deque[tuple[int, int, str]] = deque(maxlen=100)  # (t_us, severity, text)
+        self.rejected: Counter[str] = Counter()  # "mavlink.<reason>" -> count (see the class docstring)
+        self._reject_logged: dict[str, tuple[int, int]] = {}  # reason -> (t_us logged, count then)
         self._pos: tuple[int, Any] | None = None
         self._att: tuple[int, Any] | None = None
         self._targets: deque[TargetReport] = deque(maxlen=1000)
         self._next_hb_us = 0
-        self.received = 0  # messages processed (BAD_DATA not counted)
+        self.received = 0  # messages accepted
         self._boot_us = clock()
         from .ais import AISVesselReceiver  # noqa: PLC0415 - the AIS module is optional for this link
 
@@ -186,14 +258,50 @@ class MavlinkLink:
 
     # ------------------------------------------------------------------ connection
     def open(self) -> MavlinkLink:
-        if self.conn is None:
-            self.conn = mavutil.mavlink_connection(self.cfg.connection, baud=self.cfg.baud,
-                                                   source_system=self.cfg.sysid, source_component=self.cfg.compid,
-                                                   autoreconnect=True)
+        """Open the connection (`MavlinkError`, one line, when it cannot be: port in use, bad string, no device;
+        a bad signing key file is a `ConfigError`)."""
+        if self.conn is not None:
+            return self
+        cfg = self.cfg
+        key = None
+        if cfg.signing_key_file is not None:
+            try:
+                key = load_signing_key(cfg.signing_key_file)
+            except SigningKeyError as exc:
+                raise ConfigError(f"mavlink.signing_key_file: {exc}") from None
+        listen = split_udp_listen(cfg.connection)
+        try:
+            if listen is not None:
+                self.conn = LockedUdpIn(listen[0], listen[1], source_system=cfg.sysid, source_component=cfg.compid,
+                                        clock=self.clock, accept_lock=self._lock_frame,
+                                        relock_silence_us=round(cfg.relock_silence_s * 1e6),
+                                        on_reject=self._conn_reject, on_lock=self._on_lock,
+                                        on_parser=self._guard if key is not None else None)
+            else:
+                self.conn = mavutil.mavlink_connection(cfg.connection, baud=cfg.baud, source_system=cfg.sysid,
+                                                       source_component=cfg.compid, autoreconnect=True)
+        except BindError as exc:
+            raise MavlinkError(str(exc)) from None
+        except (OSError, ValueError) as exc:  # serial.SerialException is an OSError
+            raise MavlinkError(f"cannot open {cfg.connection}: {exc}") from None
+        if key is not None:
+            self.conn.setup_signing(key, sign_outgoing=True, allow_unsigned_callback=None,
+                                    link_id=cfg.signing_link_id)
+            self._guard(self.conn.mav)
+        host = listen[0] if listen is not None else (cfg.connection.split(":")[1]
+                                                     if cfg.connection.startswith("tcpin:") else None)
+        if host in ALL_INTERFACES and cfg.signing_key_file is None:
+            log.warning("MAVLink listens on all interfaces (%s) without signing: anyone who reaches the port "
+                        "can talk to the daemon; bind 127.0.0.1 or set mavlink.signing_key_file", cfg.connection)
         return self
+
+    def _guard(self, parser: Any) -> None:
+        guard_signature_check(parser, lambda reason: self.reject(reason))
 
     def close(self) -> None:
         if self.conn is not None:
+            if self.rejected:
+                log.info("MAVLink: rejected in all: %s", rejected_text(self.rejected))
             try:
                 self.conn.close()
             finally:
@@ -213,73 +321,136 @@ class MavlinkLink:
     def time_boot_ms(self) -> int:
         return ((self.clock() - self._boot_us) // 1000) & 0xFFFFFFFF
 
+    @property
+    def peer_address(self) -> tuple | None:
+        """The locked autopilot's address (udpin), None before the lock or for other connections."""
+        return getattr(self.conn, "peer", None)
+
+    # ------------------------------------------------------------------ rejections
+    def reject(self, reason: str, detail: Any = None) -> None:
+        """Count one rejected frame or datagram under ``"mavlink." + reason``; log it rate-limited."""
+        key = "mavlink." + reason
+        self.rejected[key] += 1
+        n = self.rejected[key]
+        now = self.clock()
+        got = self._reject_logged.get(key)
+        if got is None or now - got[0] >= REJECT_LOG_INTERVAL_US:
+            since = n - (got[1] if got else 0)
+            self._reject_logged[key] = (now, n)
+            what = f" (latest: {detail})" if isinstance(detail, (str, tuple)) else ""
+            level = logging.INFO if reason in ("unlocked", "budget") else logging.WARNING
+            log.log(level, "MAVLink: rejected %d frame(s) as %s%s; %d in all (logged at most once a minute)",
+                    since, reason, what, n)
+
+    def _conn_reject(self, reason: str, detail: Any) -> None:
+        if reason == "bad_data":
+            reason = bad_data_reason(detail)
+            if reason is None:
+                return
+            detail = None
+        self.reject(reason, detail)
+
+    def _on_lock(self, addr: tuple, old: tuple | None) -> None:
+        if old is None:
+            log.info("MAVLink: locked onto the autopilot at %s:%d", *addr[:2])
+        else:
+            log.warning("MAVLink: autopilot now at %s:%d (was %s:%d, silent for %g s)", *addr[:2], *old[:2],
+                        self.cfg.relock_silence_s)
+
+    def _lock_frame(self, msg: Any) -> bool:
+        """The frame a listening socket locks onto: a HEARTBEAT of the configured (or already locked) autopilot."""
+        want = self.target_system or self.cfg.target_sysid
+        return (is_autopilot_heartbeat(msg) and msg.get_srcComponent() == self.target_component
+                and (not want or msg.get_srcSystem() == want))
+
     # ------------------------------------------------------------------ receiving
     def poll(self, timeout_s: float = 0.0, until: Callable[[Any], bool] | None = None,
              max_messages: int = 1000) -> Any:
         """Process incoming messages; send our heartbeat when due.
 
-        ``timeout_s = 0`` (the control loop's call): drain what is waiting on the connection without blocking,
-        at most ``max_messages``. ``timeout_s > 0``: keep processing until it has passed, sleeping on the
-        socket (``select``) while nothing arrives. With ``until``, return the first message it accepts (None
-        when none did)."""
+        ``timeout_s = 0`` (the control loop's call): process what is waiting on the connection without
+        blocking, within the budget — at most ``max_messages`` accepted messages, ``poll_max_datagrams``
+        datagrams / messages read, ``poll_max_bytes`` and ``poll_budget_ms``; the rest waits for the next call
+        (counted as ``mavlink.budget``). ``timeout_s > 0``: keep processing until it has passed, sleeping on
+        the socket (``select``) while nothing arrives. With ``until``, return the first accepted message it
+        accepts (None when none did)."""
         deadline = time.monotonic() + max(0.0, timeout_s)
+        c = self.cfg
         while True:
             self.send_heartbeat_if_due()
-            for _ in range(max_messages):
+            budget = ReceiveBudget(c.poll_max_datagrams, c.poll_max_bytes, time.monotonic() + c.poll_budget_ms / 1e3)
+            if isinstance(self.conn, LockedUdpIn):
+                self.conn.budget = budget
+            accepted = 0
+            while accepted < max_messages:
+                if not isinstance(self.conn, LockedUdpIn):  # one message per "datagram" on streams
+                    if not budget.allows_more():
+                        break
+                    budget.spend(0)
                 msg = self._recv()
                 if msg is None:
                     break
-                self._dispatch(msg)
-                if until is not None and until(msg):
-                    return msg
+                if self._dispatch(msg):
+                    accepted += 1
+                    if until is not None and until(msg):
+                        return msg
+            if budget.exhausted and self._waiting():
+                self.reject("budget")
             remaining = deadline - time.monotonic()
             if remaining <= 0:
                 return None
-            try:
-                self.conn.select(min(remaining, 0.05))
-            except (OSError, ValueError):
-                time.sleep(min(remaining, 0.01))
+            if not budget.exhausted:
+                try:
+                    self.conn.select(min(remaining, 0.05))
+                except (OSError, ValueError):
+                    time.sleep(min(remaining, 0.01))
+
+    def _waiting(self) -> bool:
+        """Data waiting on the connection (a zero-timeout select)."""
+        try:
+            return bool(self.conn.select(0))
+        except (OSError, ValueError):
+            return False
 
     def drain(self, max_messages: int = 1000) -> int:
-        """``poll(0)`` that says how many messages it processed."""
+        """``poll(0)`` that says how many messages it accepted."""
         n0 = self.received
         self.poll(0.0, max_messages=max_messages)
         return self.received - n0
 
     def _recv(self) -> Any:
-        # blocking=False with timeout=None: pymavlink reads what the socket holds (a timeout of 0 would
-        # make recv_match return before reading anything)
         try:
-            return self.conn.recv_match(blocking=False)
+            return self.conn.recv_msg()
         except (OSError, ConnectionError):
             return None
 
-    def _dispatch(self, msg: Any) -> None:
+    def _dispatch(self, msg: Any) -> bool:
+        """Filter (sysid/compid, before anything is stored), then store; True when accepted."""
         t = msg.get_type()
         if t == "BAD_DATA":
-            return
+            reason = bad_data_reason(msg)
+            if reason is not None:
+                self.reject(reason)
+            return False
+        src, comp = msg.get_srcSystem(), msg.get_srcComponent()
+        if t == "HEARTBEAT" and not self.target_system and self._lock_frame(msg):
+            self.target_system = src  # the first autopilot heartbeat names the autopilot
+        if not self.target_system:
+            self.reject("unlocked")
+            return False
+        if src != self.target_system or comp != self.target_component:
+            self.reject("other_sysid", f"sysid {src} compid {comp} {t}")
+            return False
         self.received += 1
         now = self.clock()
         self.last[t] = (now, msg)
         if self.on_message is not None:
             self.on_message(msg, now)
-        src = msg.get_srcSystem()
         if t == "HEARTBEAT":
-            if msg.autopilot == mav.MAV_AUTOPILOT_INVALID or msg.type in (mav.MAV_TYPE_GCS,
-                                                                        mav.MAV_TYPE_ONBOARD_CONTROLLER):
-                return
-            if self.target_system and src != self.target_system:
-                return
-            if msg.get_srcComponent() != self.target_component:
-                return
-            if not self.target_system:
-                self.target_system = src
-            self.heartbeat = Heartbeat(now, src, msg.get_srcComponent(), msg.type, msg.autopilot, msg.base_mode,
-                                       msg.custom_mode, msg.system_status)
-            return
-        if self.target_system and src != self.target_system:
-            return
-        if t == "GLOBAL_POSITION_INT":
+            if is_autopilot_heartbeat(msg):
+                self.heartbeat = Heartbeat(now, src, comp, msg.type, msg.autopilot, msg.base_mode,
+                                           msg.custom_mode, msg.system_status)
+        elif t == "GLOBAL_POSITION_INT":
             if self.origin is None and (msg.lat or msg.lon):
                 self.origin = (msg.lat / 1e7, msg.lon / 1e7, self.cfg.origin_h_m)
                 self.ais.origin = self.origin
@@ -294,6 +465,7 @@ class MavlinkLink:
                 self._targets.append(rep)
         elif t == "STATUSTEXT":
             self.statustexts.append((now, msg.severity, _text(msg.text)))
+        return True
 
     def wait_heartbeat(self, timeout_s: float | None = None) -> Heartbeat:
         """Wait for the autopilot's HEARTBEAT (sending ours meanwhile)."""
