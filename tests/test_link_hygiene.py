@@ -26,7 +26,7 @@ os.environ.setdefault("MAVLINK20", "1")
 from link_procs import daemon, daemon_config, free_udp_port, rejected_in_all, vehicle  # noqa: E402
 from pymavlink import mavutil  # noqa: E402
 
-from companion.links.mavlink import MavlinkConfig, MavlinkLink  # noqa: E402
+from companion.links.mavlink import MavlinkConfig, MavlinkError, MavlinkLink  # noqa: E402
 
 mav = mavutil.mavlink
 pytestmark = pytest.mark.interop
@@ -266,6 +266,23 @@ def test_vehicle_takes_commands_only_from_its_own_and_the_gcs_sysid(tmp_path):
         v.stop()
     stopped = next(line for _t, _s, line in v.snapshot() if "sitl vehicle: stopped" in line)
     assert "other_sysid" in stopped, stopped
+
+
+def test_listening_on_all_interfaces_warns_unless_signed(tmp_path, caplog):
+    key = tmp_path / "key"
+    key.write_bytes(bytes(32))
+    key.chmod(0o600)
+    for signing, warned in ((None, True), (str(key), False)):
+        caplog.clear()
+        with caplog.at_level("WARNING", logger="companion.mavlink"):
+            link = MavlinkLink(MavlinkConfig(connection=f"udpin:0.0.0.0:{free_udp_port('0.0.0.0')}",
+                                             signing_key_file=signing)).open()
+            link.close()
+        assert any("all interfaces" in r.getMessage() for r in caplog.records) is warned, caplog.text
+    with pytest.raises(MavlinkError, match="expected udpin:HOST:PORT"):
+        MavlinkLink(MavlinkConfig(connection="udpin:127.0.0.1:99999")).open()
+    with pytest.raises(MavlinkError, match="cannot listen on no-such-host.invalid"):
+        MavlinkLink(MavlinkConfig(connection="udpin:no-such-host.invalid:14551")).open()
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -10,6 +10,11 @@ In: HEARTBEAT (mode, armed), GLOBAL_POSITION_INT, ATTITUDE, GPS_RAW_INT, AIS_VES
 `companion.links.ais.AISVesselReceiver`). ``own_state(t_us)`` gives an `OwnState` in the local NED
 frame of ``origin`` (configured, else the first position fix). Out: HEARTBEAT at 1 Hz as
 MAV_TYPE_ONBOARD_CONTROLLER; the setpoint streams live in `companion.links.mavlink_out`.
+
+What the link accepts (the lock onto one autopilot, per-address parsing on ``udpin:``, signing, the
+rejection counters in ``MavlinkLink.rejected``): see `MavlinkLink` and docs/mavlink.md "Link hygiene and
+signing". Modules beside this one: `mavlink_udp` (the listening UDP socket), `mavlink_signing` (key file,
+signature-check guard), `mavlink_protocol` (parameters, missions, `MavlinkError`).
 """
 
 from __future__ import annotations
@@ -30,6 +35,7 @@ from companion.config import ConfigError, _p, build  # noqa: E402
 from companion.core.geometry import geodetic_to_ned, wrap_angle  # noqa: E402
 from companion.core.types import OwnState, TargetReport  # noqa: E402
 
+from .mavlink_protocol import MavlinkError, MissionItem, ParamsAndMissions, _text, waypoint  # noqa: E402, F401
 from .mavlink_signing import SigningKeyError, bad_data_reason, guard_signature_check, load_signing_key  # noqa: E402
 from .mavlink_udp import BindError, LockedUdpIn, ReceiveBudget  # noqa: E402
 
@@ -53,10 +59,6 @@ DATA_STREAM_OF = {
     "SERVO_OUTPUT_RAW": mav.MAV_DATA_STREAM_RC_CHANNELS,
     "RC_CHANNELS": mav.MAV_DATA_STREAM_RC_CHANNELS,
 }
-
-
-class MavlinkError(RuntimeError):
-    """The autopilot did not answer, refused, or is not what the configuration expects."""
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -140,43 +142,8 @@ class GpsStatus:
     satellites: int
 
 
-@dataclass
-class MissionItem:
-    """One mission item as MISSION_ITEM_INT carries it (x, y in 1e-7 degrees for global frames)."""
-
-    seq: int
-    frame: int
-    command: int
-    x: int
-    y: int
-    z: float
-    params: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
-    current: int = 0
-    autocontinue: int = 1
-
-    @property
-    def lat(self) -> float:
-        return self.x / 1e7
-
-    @property
-    def lon(self) -> float:
-        return self.y / 1e7
-
-
-def waypoint(seq: int, lat: float, lon: float, alt: float = 0.0) -> MissionItem:
-    """A NAV_WAYPOINT in MAV_FRAME_GLOBAL_RELATIVE_ALT_INT."""
-    return MissionItem(seq, mav.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, mav.MAV_CMD_NAV_WAYPOINT,
-                       int(round(lat * 1e7)), int(round(lon * 1e7)), float(alt))
-
-
 def _monotonic_us() -> int:
     return time.monotonic_ns() // 1000
-
-
-def _text(v: Any) -> str:
-    if isinstance(v, bytes):
-        v = v.decode("ascii", errors="replace")
-    return str(v).rstrip("\x00")
 
 
 def is_autopilot_heartbeat(msg: Any) -> bool:
@@ -205,7 +172,7 @@ def split_udp_listen(connection: str) -> tuple[str, int] | None:
     return host, port_n
 
 
-class MavlinkLink:
+class MavlinkLink(ParamsAndMissions):
     """One pymavlink connection to one autopilot.
 
     **What is accepted** (docs/mavlink.md "Link hygiene"): the link locks onto one autopilot — the
@@ -597,98 +564,6 @@ class MavlinkLink:
                 return True
             self.poll(0.1, until=lambda m: m.get_type() == "HEARTBEAT")
         return self.heartbeat is not None and pred(self.heartbeat)
-
-    # ------------------------------------------------------------------ params
-    def get_param(self, name: str, timeout_s: float = 1.0, retries: int = 2) -> float | None:
-        for _ in range(retries + 1):
-            self.mav.param_request_read_send(self.target_system, self.target_component, name.encode(), -1)
-            msg = self.poll(timeout_s, until=lambda m: m.get_type() == "PARAM_VALUE" and _text(m.param_id) == name)
-            if msg is not None:
-                return float(msg.param_value)
-        return None
-
-    def set_param(self, name: str, value: float, timeout_s: float = 1.0, retries: int = 2) -> bool:
-        for _ in range(retries + 1):
-            self.mav.param_set_send(self.target_system, self.target_component, name.encode(), float(value),
-                                    mav.MAV_PARAM_TYPE_REAL32)
-            msg = self.poll(timeout_s, until=lambda m: m.get_type() == "PARAM_VALUE" and _text(m.param_id) == name)
-            if msg is not None:
-                return abs(msg.param_value - value) <= 1e-6 * max(1.0, abs(value))
-        return False
-
-    def gcs_sysid(self) -> int:
-        """The autopilot's GCS system id: MAV_GCS_SYSID (Rover 4.7) or SYSID_MYGCS (≤ 4.6)."""
-        for name in ("MAV_GCS_SYSID", "SYSID_MYGCS"):
-            v = self.get_param(name, retries=1)
-            if v is not None:
-                return int(v)
-        raise MavlinkError("autopilot has neither MAV_GCS_SYSID nor SYSID_MYGCS")
-
-    # ------------------------------------------------------------------ missions
-    def download_mission(self, timeout_s: float = 1.0, retries: int = 3) -> list[MissionItem]:
-        """MISSION_REQUEST_LIST -> MISSION_COUNT -> MISSION_REQUEST_INT/MISSION_ITEM_INT … -> MISSION_ACK."""
-        count = None
-        for _ in range(retries + 1):
-            self.mav.mission_request_list_send(self.target_system, self.target_component,
-                                               mav.MAV_MISSION_TYPE_MISSION)
-            msg = self.poll(timeout_s, until=lambda m: m.get_type() == "MISSION_COUNT")
-            if msg is not None:
-                count = msg.count
-                break
-        if count is None:
-            raise MavlinkError("mission download: no MISSION_COUNT")
-        items: list[MissionItem] = []
-        while len(items) < count:
-            seq = len(items)
-            for _ in range(retries + 1):
-                self.mav.mission_request_int_send(self.target_system, self.target_component, seq,
-                                                  mav.MAV_MISSION_TYPE_MISSION)
-                msg = self.poll(timeout_s, until=lambda m, s=seq: m.get_type() == "MISSION_ITEM_INT" and m.seq == s)
-                if msg is not None:
-                    items.append(MissionItem(msg.seq, msg.frame, msg.command, msg.x, msg.y, msg.z,
-                                             (msg.param1, msg.param2, msg.param3, msg.param4), msg.current,
-                                             msg.autocontinue))
-                    break
-            else:
-                raise MavlinkError(f"mission download: no MISSION_ITEM_INT {seq}")
-        self.mav.mission_ack_send(self.target_system, self.target_component, mav.MAV_MISSION_ACCEPTED,
-                                  mav.MAV_MISSION_TYPE_MISSION)
-        return items
-
-    def upload_mission(self, items: list[MissionItem], timeout_s: float = 5.0) -> bool:
-        """MISSION_COUNT, then answer MISSION_REQUEST_INT / MISSION_REQUEST until MISSION_ACK.
-        ArduPilot keeps seq 0 as home: pass the home (or a placeholder) as item 0."""
-        items = [MissionItem(i, it.frame, it.command, it.x, it.y, it.z, it.params, 0, it.autocontinue)
-                 for i, it in enumerate(items)]
-        self.mav.mission_count_send(self.target_system, self.target_component, len(items),
-                                    mav.MAV_MISSION_TYPE_MISSION)
-        deadline = time.monotonic() + timeout_s
-        while time.monotonic() < deadline:
-            msg = self.poll(min(1.0, deadline - time.monotonic()),
-                            until=lambda m: m.get_type() in ("MISSION_REQUEST_INT", "MISSION_REQUEST", "MISSION_ACK"))
-            if msg is None:
-                continue
-            if msg.get_type() == "MISSION_ACK":
-                return msg.type == mav.MAV_MISSION_ACCEPTED
-            if 0 <= msg.seq < len(items):
-                it = items[msg.seq]
-                self.mav.mission_item_int_send(self.target_system, self.target_component, it.seq, it.frame,
-                                               it.command, it.current, it.autocontinue, *it.params, it.x, it.y,
-                                               it.z, mav.MAV_MISSION_TYPE_MISSION)
-        return False
-
-    def mission_waypoints_ned(self, items: list[MissionItem]) -> list[tuple[float, float]]:
-        """NAV_WAYPOINT items after seq 0 (home) as local NED (north, east), m."""
-        if self.origin is None:
-            raise MavlinkError("no origin yet: wait for a position fix or configure one")
-        out = []
-        for it in items:
-            if it.seq == 0 or it.command != mav.MAV_CMD_NAV_WAYPOINT:
-                continue
-            n, e = geodetic_to_ned(it.lat, it.lon, self.origin)
-            out.append((float(n), float(e)))
-        return out
-
 
 @dataclass
 class LinkSummary:
