@@ -16,6 +16,7 @@ import json
 import os
 import random
 import resource
+import select
 import socket
 import sys
 import time
@@ -283,6 +284,49 @@ def test_listening_on_all_interfaces_warns_unless_signed(tmp_path, caplog):
         MavlinkLink(MavlinkConfig(connection="udpin:127.0.0.1:99999")).open()
     with pytest.raises(MavlinkError, match="cannot listen on no-such-host.invalid"):
         MavlinkLink(MavlinkConfig(connection="udpin:no-such-host.invalid:14551")).open()
+
+
+def test_relock_onto_a_new_address_only_after_the_silence():
+    port = free_udp_port()
+    link = MavlinkLink(MavlinkConfig(connection=f"udpin:127.0.0.1:{port}", heartbeat_hz=0.001,
+                                     relock_silence_s=0.5)).open()
+    a = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=1, source_component=1)
+    b = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=1, source_component=1)
+
+    def hb(c):
+        c.mav.heartbeat_send(mav.MAV_TYPE_SURFACE_BOAT, mav.MAV_AUTOPILOT_ARDUPILOTMEGA, 0, 10, 4)
+
+    def got(c):  # datagrams waiting for c
+        n = 0
+        while select.select([c.port], [], [], 0)[0]:
+            c.port.recv(65535)
+            n += 1
+        return n
+
+    try:
+        hb(a)
+        time.sleep(0.05)
+        link.drain()
+        a_port = link.peer_address[1]
+        hb(b)  # the autopilot is alive: b is another sender, whatever it says
+        time.sleep(0.05)
+        link.drain()
+        assert link.peer_address[1] == a_port and link.rejected["mavlink.other_address"] == 1
+        link.send_heartbeat()
+        time.sleep(0.05)
+        assert got(a) == 1 and got(b) == 0
+        time.sleep(0.6)  # a silent for longer than relock_silence_s
+        hb(b)
+        time.sleep(0.05)
+        link.drain()
+        assert link.peer_address[1] == b.port.getsockname()[1] != a_port
+        link.send_heartbeat()
+        time.sleep(0.05)
+        assert got(a) == 0 and got(b) == 1
+    finally:
+        a.close()
+        b.close()
+        link.close()
 
 
 if __name__ == "__main__":  # pragma: no cover
