@@ -48,11 +48,14 @@ class BindError(OSError):
 
 @dataclass
 class ReceiveBudget:
-    """What one poll may spend on the socket: datagrams, bytes, and wall time (``deadline``, time.monotonic)."""
+    """What one poll may spend on the socket: datagrams, bytes, and wall time (``deadline``, time.monotonic).
+    The time limit applies after the first ``min_datagrams`` (a process descheduled mid-poll still makes
+    progress on the autopilot's traffic)."""
 
     max_datagrams: int
     max_bytes: int
     deadline: float
+    min_datagrams: int = 16
     datagrams: int = 0
     nbytes: int = 0
     exhausted: bool = False
@@ -60,7 +63,8 @@ class ReceiveBudget:
     def allows_more(self) -> bool:
         if self.exhausted:
             return False
-        if self.datagrams >= self.max_datagrams or self.nbytes >= self.max_bytes or time.monotonic() >= self.deadline:
+        if self.datagrams >= self.max_datagrams or self.nbytes >= self.max_bytes or (
+                self.datagrams >= self.min_datagrams and time.monotonic() >= self.deadline):
             self.exhausted = True
         return not self.exhausted
 
