@@ -75,10 +75,15 @@ class ReceiveBudget:
 
 def bind_udp(host: str, port: int) -> socket.socket:
     """A non-blocking UDP socket bound to ``host:port`` without SO_REUSEADDR (`BindError` with one line)."""
-    try:
-        infos = socket.getaddrinfo(host, port, type=socket.SOCK_DGRAM)
-    except (OSError, UnicodeError) as exc:
-        raise BindError(f"cannot listen on {host}:{port}: {getattr(exc, 'strerror', None) or exc}") from None
+    infos = None
+    for family in (socket.AF_INET, socket.AF_UNSPEC):  # IPv4 first, as pymavlink's udpin
+        try:
+            infos = socket.getaddrinfo(host, port, family=family, type=socket.SOCK_DGRAM)
+            break
+        except (OSError, UnicodeError) as exc:
+            err = exc
+    if not infos:
+        raise BindError(f"cannot listen on {host}:{port}: {getattr(err, 'strerror', None) or err}") from None
     family, _type, _proto, _canon, addr = infos[0]
     sock = socket.socket(family, socket.SOCK_DGRAM)
     try:
