@@ -349,14 +349,15 @@ class MavlinkLink(ParamsAndMissions):
             if isinstance(self.conn, LockedUdpIn):
                 self.conn.budget = budget
             accepted = 0
+            stream = not isinstance(self.conn, LockedUdpIn)  # serial, TCP, udpout: the budget counts messages
             while accepted < max_messages:
-                if not isinstance(self.conn, LockedUdpIn):  # one message per "datagram" on streams
-                    if not budget.allows_more():
-                        break
-                    budget.spend(0)
+                if stream and not budget.allows_more():
+                    break
                 msg = self._recv()
                 if msg is None:
                     break
+                if stream:
+                    budget.spend(len(msg.get_msgbuf() or b""))
                 if self._dispatch(msg):
                     accepted += 1
                     if until is not None and until(msg):
