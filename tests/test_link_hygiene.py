@@ -65,10 +65,12 @@ def test_flood_from_many_addresses_keeps_the_loop_and_gets_nothing(tmp_path):
     try:
         _wait_active(d, v)
         socks = _sockets(2000)
+        sent = 0
         for _round in range(3):  # 6,000 one-byte datagrams from 2,000 distinct source ports in ~1.5 s
             for s in socks:
                 try:
                     s.sendto(b"\x00", ("127.0.0.1", port))
+                    sent += 1
                 except BlockingIOError:
                     time.sleep(0.001)
             time.sleep(0.5)
@@ -90,9 +92,11 @@ def test_flood_from_many_addresses_keeps_the_loop_and_gets_nothing(tmp_path):
     st = json.loads(stats.read_text())
     rej = rejected_in_all(d)
     print(f"flood: loop {st['loop_hz']:.1f} Hz over {st['run_s']:.1f} s, overruns {st['overruns']}, max tick "
-          f"{st['max_tick_ms']:.1f} ms; rejected {rej}; datagrams to the flooders {got}")
+          f"{st['max_tick_ms']:.1f} ms; sent {sent}, rejected {rej}; datagrams to the flooders {got}")
     assert got == 0, f"the daemon sent {got} datagrams to flooding addresses"
-    assert rej.get("mavlink.other_address", 0) >= 1000, rej  # the flood did reach the daemon's socket
+    # every flooding datagram is accounted for: read and dropped, or dropped by the kernel (buffer full)
+    assert rej.get("mavlink.other_address", 0) >= 1000, rej
+    assert rej.get("mavlink.other_address", 0) + rej.get("mavlink.kernel_drop", 0) >= sent, (sent, rej)
     assert st["loop_hz"] >= 95.0, st
     assert not _failsafe_lines(d), _failsafe_lines(d)
 

@@ -193,7 +193,8 @@ class MavlinkLink(ParamsAndMissions):
     - ``unlocked``: a valid frame before the lock (nothing is accepted until the autopilot's heartbeat);
     - ``unsigned`` / ``replayed`` / ``bad_signature``: signing on, and the frame is not signed, carries a
       timestamp its stream has already passed, or its signature does not match the key;
-    - ``budget``: polls cut short by the per-poll budget (the rest waits in the socket for the next poll).
+    - ``budget``: polls cut short by the per-poll budget (the rest waits in the socket for the next poll);
+    - ``kernel_drop``: datagrams the kernel dropped because the socket's receive buffer was full (udpin, Linux).
 
     Each reason is logged when first seen and then at most once a minute, with the count since.
     """
@@ -294,10 +295,10 @@ class MavlinkLink(ParamsAndMissions):
         return getattr(self.conn, "peer", None)
 
     # ------------------------------------------------------------------ rejections
-    def reject(self, reason: str, detail: Any = None) -> None:
-        """Count one rejected frame or datagram under ``"mavlink." + reason``; log it rate-limited."""
+    def reject(self, reason: str, detail: Any = None, n: int = 1) -> None:
+        """Count ``n`` rejected frames or datagrams under ``"mavlink." + reason``; log it rate-limited."""
         key = "mavlink." + reason
-        self.rejected[key] += 1
+        self.rejected[key] += n
         n = self.rejected[key]
         now = self.clock()
         got = self._reject_logged.get(key)
@@ -310,6 +311,9 @@ class MavlinkLink(ParamsAndMissions):
                     since, reason, what, n)
 
     def _conn_reject(self, reason: str, detail: Any) -> None:
+        if reason == "kernel_drop":
+            self.reject(reason, None, int(detail))
+            return
         if reason == "bad_data":
             reason = bad_data_reason(detail)
             if reason is None:

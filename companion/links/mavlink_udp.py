@@ -16,7 +16,8 @@ and signing (a `mavutil.mavfile`, so ``conn.mav.*_send`` and ``setup_signing`` w
   silent (no valid frame) for ``relock_silence_us`` (the link's clock), other addresses are parsed again in
   their own streams, and the next accepted frame re-locks onto its address.
 - **Budget.** ``budget`` (a `ReceiveBudget`, set by the link for each poll) bounds the datagrams, bytes
-  and time one poll may spend; what is left waits in the socket for the next poll.
+  and time one poll may spend; what is left waits in the socket for the next poll. What the kernel drops
+  meanwhile (receive buffer full) is counted on Linux (SO_RXQ_OVFL): ``on_reject("kernel_drop", n)``.
 - **Bind.** No SO_REUSEADDR: a second socket on the port fails, and so does this one when the port is
   taken — as a `BindError` ("port 14551 on 127.0.0.1 is already in use").
 
@@ -30,6 +31,7 @@ from __future__ import annotations
 import errno
 import os
 import socket
+import sys
 import time
 from collections import OrderedDict, deque
 from collections.abc import Callable
@@ -40,6 +42,8 @@ os.environ.setdefault("MAVLINK20", "1")
 from pymavlink import mavutil  # noqa: E402
 
 UDP_MAX = 65535
+# Linux: each datagram carries the socket's count of datagrams the kernel dropped (receive buffer full)
+SO_RXQ_OVFL = getattr(socket, "SO_RXQ_OVFL", 40 if sys.platform.startswith("linux") else None)
 
 
 class BindError(OSError):
@@ -125,6 +129,14 @@ class LockedUdpIn(mavutil.mavfile):
         self.datagrams = 0  # datagrams read, all addresses
         self._candidates: OrderedDict[tuple, Any] = OrderedDict()
         self._pending: deque = deque()
+        self.kernel_drops = 0  # datagrams the kernel dropped before we read them (SO_RXQ_OVFL; Linux)
+        self._cmsg_len = 0
+        if SO_RXQ_OVFL is not None:
+            try:
+                self.sock.setsockopt(socket.SOL_SOCKET, SO_RXQ_OVFL, 1)
+                self._cmsg_len = socket.CMSG_SPACE(4)
+            except OSError:
+                pass
 
     # ------------------------------------------------------------------ mavfile interface
     def close(self) -> None:
@@ -151,7 +163,12 @@ class LockedUdpIn(mavutil.mavfile):
             if self.budget is not None and not self.budget.allows_more():
                 return None
             try:
-                data, addr = self.sock.recvfrom(UDP_MAX)
+                if self._cmsg_len:
+                    data, anc, _flags, addr = self.sock.recvmsg(UDP_MAX, self._cmsg_len)
+                    if anc:
+                        self._kernel_drops(anc)
+                else:
+                    data, addr = self.sock.recvfrom(UDP_MAX)
             except (BlockingIOError, InterruptedError):
                 return None
             except OSError as exc:
@@ -162,6 +179,14 @@ class LockedUdpIn(mavutil.mavfile):
             if self.budget is not None:
                 self.budget.spend(len(data))
             self._datagram(data, addr)
+
+    def _kernel_drops(self, anc) -> None:
+        for level, kind, data in anc:
+            if level == socket.SOL_SOCKET and kind == SO_RXQ_OVFL and len(data) >= 4:
+                total = int.from_bytes(data[:4], sys.byteorder)
+                if total > self.kernel_drops:
+                    self.on_reject("kernel_drop", total - self.kernel_drops)
+                    self.kernel_drops = total
 
     # ------------------------------------------------------------------ the lock
     @property
