@@ -49,6 +49,7 @@ from companion.core.types import US, Diagnostics, ThrusterCommand
 from companion.daemon_config import DaemonConfig, load_daemon_config
 from companion.daemon_io import (
     AutopilotStatus,
+    AutopilotWatch,
     LateInputs,
     TargetTracking,
     TickInputs,
@@ -118,7 +119,9 @@ class Daemon:
         self.output = None
         self.pipeline: Pipeline | None = None
         self.tracker = Tracker(self.method.tracker, own_id=cfg.ais.own_mmsi)
-        self.fsm = FailsafeMachine(cfg.failsafe, cfg.takeover, cfg.operator, cfg.required_mode)
+        self.fsm = FailsafeMachine(cfg.failsafe, cfg.takeover, cfg.operator, cfg.required_mode,
+                                   cfg.autopilot_failsafe)
+        self.watch = AutopilotWatch(cfg)  # the autopilot's health and who changed its mode
         self.stats = LoopStats()
         self.taps: list[Callable[[str, int, Any], None]] = []  # recorder hook: (kind, t_us, record)
         self.mission_seqs: list[int | None] = []  # per route waypoint: its mission seq (None: start point)
@@ -155,7 +158,7 @@ class Daemon:
         link.open()
         self.out(f"companion: connecting {cfg.mavlink.connection} (output {cfg.output.mode}, takeover "
                  f"{cfg.takeover.mode}, time scale {self.time_scale:g})")
-        bring_up(link, cfg)
+        bring_up(link, cfg, self.watch)
         own = wait_position(link, self.now_us, cfg.mavlink.heartbeat_timeout_s)
         route, self.mission_seqs = build_route(cfg.route, link, own)
         self.pipeline = Pipeline(self.method, self.boat, route, cfg.pipeline_mode)
@@ -187,7 +190,7 @@ class Daemon:
 
     # ------------------------------------------------------------------ inputs
     def poll(self, t_us: int) -> TickInputs:
-        rec = gather_inputs(self.link, self.ais_link, self.cfg, t_us)
+        rec = gather_inputs(self.link, self.ais_link, self.cfg, t_us, self.watch)
         self.stats.late_inputs += self._late.count(rec.own)
         self._tap("inputs", t_us, rec)
         return rec
@@ -218,7 +221,9 @@ class Daemon:
         st = inp.autopilot
         fs = self.fsm.update(Inputs(t_us=t, heartbeat_t_us=st.heartbeat_t_us, mode=st.mode, armed=st.armed,
                                     position_t_us=st.position_t_us, gps_fix=st.gps_fix, operator_pwm=st.rc_pwm,
-                                    risk=risk))
+                                    risk=risk, health_ok=st.health.ok, health_reason=st.health.reason,
+                                    mode_change=st.mode_change, mode_pending=st.mode_pending,
+                                    failsafe_active=st.failsafe_active, own_rejected=st.own_rejected))
         if fs.transition is not None:
             self.announce.transition(fs.transition)
         for a in fs.actions:
@@ -294,6 +299,8 @@ class Daemon:
         self._tap("setpoint", self.now_us(), Setpoint(self.now_us(), command=ThrusterCommand.neutral(self.now_us())))
 
     def _action(self, kind: str, arg: str, t: int) -> None:
+        if kind in ("set_mode", "handback"):
+            self.watch.requested(t, arg if kind == "set_mode" else "AUTO")
         do_action(kind, arg, t, link=self.link, output=self.output, output_mode=self.cfg.output.mode,
                   next_mission_seq=self.next_mission_seq, statustext=self.announce.statustext)
 

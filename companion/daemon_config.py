@@ -10,7 +10,8 @@ Sections (see ``config/rover.toml`` for a documented example):
   attitude_target, PWM min/trim/max, channels, yaw-rate gain K, setpoint rate).
 - ``[ais]``: ``nmea`` / ``ais_vessel`` (which sources feed the tracker) + `AISConfig`.
 - ``[route]``: ``waypoints = [[lat, lon], ...]`` or ``from_mission = true``; ``loop``.
-- ``[takeover]``, ``[failsafe]``, ``[operator]``: `companion.failsafe` configs.
+- ``[takeover]``, ``[failsafe]``, ``[operator]``: `companion.failsafe` configs; ``[failsafe.autopilot]``: the
+  reaction per cause of an autopilot failsafe (`companion.autopilot_health.AutopilotFailsafeConfig`).
 - ``[announce]``: STATUSTEXT / NAMED_VALUE_FLOAT rate limits.
 - ``[start]``: set the mode / arm at start.
 - ``[origin]``: the local NED origin (else the first position fix).
@@ -24,6 +25,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from companion.autopilot_health import AutopilotFailsafeConfig
 from companion.config import ConfigError, _p, build, read_toml
 from companion.core.pipeline import MODES as PIPELINE_MODES
 from companion.failsafe import FailsafeConfig, OperatorConfig, TakeoverConfig
@@ -63,6 +65,8 @@ class StartConfig:
     set_mode: bool = False  # request the mode at start (output's mode; AUTO with takeover = "on_risk")
     arm: bool = False  # arm at start
     mode_timeout_s: float = _p("s", 0.0, lo_open=True, default=5.0)
+    # before arming: wait this long for a healthy estimator (failsafe.require_healthy_estimator), else fail
+    health_timeout_s: float = _p("s", 0.0, default=60.0)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -103,6 +107,7 @@ class DaemonConfig:
     route: RouteConfig
     takeover: TakeoverConfig
     failsafe: FailsafeConfig
+    autopilot_failsafe: AutopilotFailsafeConfig
     operator: OperatorConfig
     announce: AnnounceConfig
     start: StartConfig
@@ -155,7 +160,12 @@ def daemon_config_from_dict(data: dict[str, Any], path: Path | None = None) -> D
     ais = AISConfig.from_table(ais_tab)
     route = build(RouteConfig, _table(data, "route"), "route.")
     takeover = build(TakeoverConfig, _table(data, "takeover"), "takeover.")
-    failsafe = build(FailsafeConfig, _table(data, "failsafe"), "failsafe.")
+    fs_tab = dict(_table(data, "failsafe"))
+    ap_tab = fs_tab.pop("autopilot", {})
+    if not isinstance(ap_tab, dict):
+        raise ConfigError(f"failsafe.autopilot: expected a table, got {type(ap_tab).__name__}")
+    failsafe = build(FailsafeConfig, fs_tab, "failsafe.")
+    autopilot_failsafe = build(AutopilotFailsafeConfig, ap_tab, "failsafe.autopilot.")
     operator = build(OperatorConfig, _table(data, "operator"), "operator.")
     announce = build(AnnounceConfig, _table(data, "announce"), "announce.")
     start = build(StartConfig, _table(data, "start"), "start.")
@@ -177,6 +187,9 @@ def daemon_config_from_dict(data: dict[str, Any], path: Path | None = None) -> D
     if takeover.mode == "on_risk" and not route.from_mission:
         raise ConfigError("route.from_mission: must be true with takeover.mode = 'on_risk' (the autopilot "
                           "runs its own mission and the daemon hands back to it)")
+    for f in dataclasses.fields(AutopilotFailsafeConfig):
+        if getattr(autopilot_failsafe, f.name) == "reengage_on_risk" and takeover.mode != "on_risk":
+            raise ConfigError(f"failsafe.autopilot.{f.name}: 'reengage_on_risk' needs takeover.mode = 'on_risk'")
     if takeover.mu_clear > takeover.mu_on:
         raise ConfigError(f"takeover.mu_clear: {takeover.mu_clear} must be <= takeover.mu_on ({takeover.mu_on})")
     if not output.pwm_min < output.pwm_trim < output.pwm_max:
@@ -200,7 +213,8 @@ def daemon_config_from_dict(data: dict[str, Any], path: Path | None = None) -> D
         boat=_str(data, "boat", "otter"),
         pipeline_mode=_str(data, "pipeline_mode", "tvo", PIPELINE_MODES),
         mavlink=mavlink, output=output, ais_sources=sources, ais=ais, route=route, takeover=takeover,
-        failsafe=failsafe, operator=operator, announce=announce, start=start, origin=origin, status=status,
+        failsafe=failsafe, autopilot_failsafe=autopilot_failsafe, operator=operator, announce=announce, start=start,
+        origin=origin, status=status,
     )
 
 

@@ -17,6 +17,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass
 
+from companion.autopilot_health import CAUSES, Health, ModeChange, ModeWatch, estimator_health
 from companion.core.tracker import Tracker
 from companion.core.types import US, OwnState, TargetReport, TargetSet
 from companion.links.ais import AISVesselReceiver
@@ -36,6 +37,11 @@ class AutopilotStatus:
     gps_fix: int | None
     rc_pwm: int | None  # the operator channel
     mission_current: int | None
+    health: Health = Health(True, "", "none")  # the estimator (companion.autopilot_health)
+    mode_change: ModeChange | None = None  # the latest classified mode change
+    mode_pending: bool = False
+    failsafe_active: frozenset[str] = frozenset()  # autopilot failsafe causes not cleared
+    own_rejected: str = ""  # why the latest own state was rejected ("" : accepted)
 
 
 @dataclass(frozen=True)
@@ -46,7 +52,73 @@ class TickInputs:
     autopilot: AutopilotStatus
 
 
-def gather_inputs(link: MavlinkLink, ais_link, cfg, t_us: int) -> TickInputs:
+class AutopilotWatch:
+    """The autopilot's health and mode changes out of what the link stored: EKF_STATUS_REPORT, SYS_STATUS,
+    HOME_POSITION / GPS_GLOBAL_ORIGIN, STATUSTEXT, RC_CHANNELS, FENCE_STATUS (`companion.autopilot_health`).
+    ``requested(t, mode)``: tell it about our own mode requests."""
+
+    def __init__(self, cfg):
+        o = cfg.output
+        thrusters = (o.left_channel, o.right_channel) if o.mode == "rc_override" else ()
+        self.fs = cfg.failsafe
+        self.modes = ModeWatch(cfg.autopilot_failsafe, mode_channel=0,
+                               ignore_channels=(*thrusters, cfg.operator.channel))
+        self.health = Health(True, "", "none")
+        self.home_t_us: int | None = None
+        self._text_t = -1
+        self._rc_t: int | None = None
+        self._fence_t: int | None = None
+
+    def set_mode_channel(self, ch: int) -> None:
+        self.modes.mode_channel = int(ch)
+
+    def requested(self, t_us: int, mode: str) -> None:
+        self.modes.requested(t_us, mode)
+
+    def observe(self, link: MavlinkLink, t_us: int) -> Health:
+        """Read what is new on ``link``; the estimator health now (see `estimator_health`)."""
+        last = getattr(link, "last", {})
+        for t, _sev, text in list(getattr(link, "statustexts", ())):
+            if t > self._text_t:
+                hit = self.modes.text(t, text)
+                if hit is not None:
+                    log.warning("autopilot: %r (failsafe %s %s)", text, hit[0], "on" if hit[1] else "cleared")
+        self._text_t = max([self._text_t] + [t for t, _s, _x in getattr(link, "statustexts", ())])
+        rc = last.get("RC_CHANNELS")
+        if rc is not None and rc[0] != self._rc_t:
+            self._rc_t = rc[0]
+            self.modes.rc(rc[0], tuple(int(getattr(rc[1], f"chan{c}_raw", 0)) for c in range(1, 19)))
+        fence = last.get("FENCE_STATUS")
+        if fence is not None and fence[0] != self._fence_t:
+            self._fence_t = fence[0]
+            self.modes.fence(fence[0], int(fence[1].breach_status))
+        if self.home_t_us is None:
+            for name in ("HOME_POSITION", "GPS_GLOBAL_ORIGIN"):
+                got = last.get(name)
+                if got is not None:
+                    self.home_t_us = got[0]
+        ekf = last.get("EKF_STATUS_REPORT")
+        sys_status = last.get("SYS_STATUS")
+        self.health = estimator_health(
+            t_us, ekf=(ekf[0], int(ekf[1].flags)) if ekf is not None else None,
+            sys_status=(sys_status[0], int(sys_status[1].onboard_control_sensors_present),
+                        int(sys_status[1].onboard_control_sensors_enabled),
+                        int(sys_status[1].onboard_control_sensors_health)) if sys_status is not None else None,
+            home_t_us=self.home_t_us, stale_s=self.fs.estimator_stale_s, require_home=self.fs.require_home)
+        return self.health
+
+    def update(self, link: MavlinkLink, t_us: int) -> tuple[Health, ModeChange | None, bool, frozenset[str]]:
+        """Per tick: (health, the latest classified mode change, a change pending, failsafes not cleared)."""
+        health = self.observe(link, t_us)
+        hb = link.heartbeat
+        mc = self.modes.update(t_us, hb.mode if hb else None, health)
+        if mc is not None:
+            (log.warning if mc.kind != "ours" else log.info)("mode change: %s", mc.describe())
+        active = frozenset(c for c in CAUSES if not self.modes.cleared(c, t_us, health))
+        return health, self.modes.last, self.modes.pending, active
+
+
+def gather_inputs(link: MavlinkLink, ais_link, cfg, t_us: int, watch: AutopilotWatch | None = None) -> TickInputs:
     """Everything waiting on the links at ``t_us`` as one record (``cfg``: the `DaemonConfig`)."""
     link.poll(0.0)  # everything waiting, without blocking
     own = link.own_state(t_us)
@@ -66,10 +138,13 @@ def gather_inputs(link: MavlinkLink, ais_link, cfg, t_us: int) -> TickInputs:
             rc = int(getattr(got[1], f"chan{ch}_raw"))
     mc = link.last.get("MISSION_CURRENT")
     pos_t = own.pos_t_us if own is not None else None
+    health, change, pending, active = watch.update(link, t_us) if watch is not None else \
+        (Health(True, "", "none"), None, False, frozenset())
     status = AutopilotStatus(
         heartbeat_t_us=hb.t_us if hb else None, mode=hb.mode if hb else None, armed=bool(hb and hb.armed),
         position_t_us=pos_t, gps_fix=link.gps.fix_type if link.gps else None, rc_pwm=rc,
-        mission_current=int(mc[1].seq) if mc else None)
+        mission_current=int(mc[1].seq) if mc else None, health=health, mode_change=change, mode_pending=pending,
+        failsafe_active=active)
     return TickInputs(t_us, own, tuple(reports), status)
 
 
@@ -105,21 +180,65 @@ def make_link(cfg, clock: Callable[[], int]) -> MavlinkLink:
     return link
 
 
-def bring_up(link: MavlinkLink, cfg) -> None:
-    """Wait for the autopilot, ask for the telemetry rates, set the mode and arm as ``cfg.start`` says."""
+# The health messages the daemon asks for (SET_MESSAGE_INTERVAL; no stream fallback: on firmware without the
+# command, set SRn_EXTRA3 / SRn_EXT_STAT, see config/rover.toml). Hz.
+HEALTH_RATES_HZ = {"EKF_STATUS_REPORT": 2.0, "SYS_STATUS": 1.0, "HOME_POSITION": 0.2, "GPS_GLOBAL_ORIGIN": 0.2}
+
+
+def wait_healthy(link: MavlinkLink, watch: AutopilotWatch, clock: Callable[[], int], timeout_s: float) -> Health:
+    """Poll until the estimator is healthy or ``timeout_s`` (wall) passed; logs what is missing every 5 s."""
+    deadline = time.monotonic() + timeout_s
+    next_log = 0.0
+    while True:
+        health = watch.observe(link, clock())
+        if health.ok or time.monotonic() >= deadline:
+            return health
+        if time.monotonic() >= next_log:
+            next_log = time.monotonic() + 5.0
+            log.warning("start: waiting for a healthy autopilot estimator: %s", health.reason)
+        link.poll(0.1)
+
+
+def bring_up(link: MavlinkLink, cfg, watch: AutopilotWatch | None = None) -> None:
+    """Wait for the autopilot, ask for the telemetry rates, set the mode and arm as ``cfg.start`` says; never
+    arm an autopilot whose estimator is not healthy (``failsafe.require_healthy_estimator``: wait up to
+    ``start.health_timeout_s``, then fail)."""
     hb = link.wait_heartbeat()
     log.info("autopilot sysid %d: %s, %s", hb.sysid, hb.mode, "armed" if hb.armed else "disarmed")
     rates = link.request_rates()
+    for name, hz in HEALTH_RATES_HZ.items():
+        rates[name] = link.set_message_interval(name, hz)
     log.info("telemetry rates: %s", ", ".join(f"{k} {'ok' if v else 'stream'}" for k, v in rates.items()))
+    if watch is not None:
+        ch = link.get_param("MODE_CH", retries=1)  # Rover's RC mode switch channel
+        if ch is not None and 0 < ch <= 18:
+            watch.set_mode_channel(int(ch))
+            log.info("autopilot mode switch: RC%d", int(ch))
+        if cfg.failsafe.require_healthy_estimator:
+            health = wait_healthy(link, watch, link.clock, cfg.start.health_timeout_s)
+            if health.ok:
+                log.info("autopilot estimator healthy (%s: %s)", health.source, health.reason)
+            elif cfg.start.arm and not link.armed:
+                raise MavlinkError(f"start: autopilot estimator not healthy after {cfg.start.health_timeout_s:g} s "
+                                   f"({health.reason}): not arming")
+            else:
+                log.warning("start: autopilot estimator not healthy (%s): the daemon waits", health.reason)
     want = "AUTO" if cfg.takeover.mode == "on_risk" else cfg.required_mode
     if cfg.start.set_mode and link.mode != want:
         if not link.set_mode(want, timeout_s=cfg.start.mode_timeout_s):
-            raise MavlinkError(f"start: autopilot did not switch to {want} (now {link.mode})")
+            raise MavlinkError(f"start: autopilot did not switch to {want} (now {link.mode}){_refusal(link)}")
         log.info("start: mode %s", want)
     if cfg.start.arm and not link.armed:
         if not link.arm(True, timeout_s=cfg.start.mode_timeout_s):
-            raise MavlinkError("start: autopilot did not arm")
+            raise MavlinkError(f"start: autopilot did not arm{_refusal(link)}")
         log.info("start: armed")
+
+
+def _refusal(link: MavlinkLink, within_s: float = 5.0) -> str:
+    """The autopilot's latest warning texts (e.g. "PreArm: ...") as a suffix for an error message."""
+    now = link.clock()
+    texts = [x for t, sev, x in getattr(link, "statustexts", ()) if sev <= 4 and now - t <= within_s * US]
+    return f": autopilot said {'; '.join(repr(x) for x in texts[-3:])}" if texts else ""
 
 
 def finite(own: OwnState) -> bool:

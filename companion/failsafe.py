@@ -31,144 +31,26 @@ States (``State``), in priority order of what decides them:
 
 from __future__ import annotations
 
-import enum
-from dataclasses import dataclass, field
+from companion.autopilot_health import AutopilotFailsafeConfig, ModeChange
+from companion.failsafe_types import (
+    ENGAGED,
+    GIVE_WAY_ENCOUNTERS,
+    US,
+    Action,
+    FailsafeConfig,
+    Inputs,
+    OperatorConfig,
+    Output,
+    RiskSummary,
+    State,
+    TakeoverConfig,
+    Transition,
+    assess_risk,
+)
 
-import numpy as np
-
-from companion.config import _p
-
-US = 1_000_000
-GIVE_WAY_ENCOUNTERS = frozenset({"head_on", "overtaking", "crossing_give_way", "rule18_give_way"})
-
-
-class State(enum.StrEnum):
-    WAITING = "waiting"
-    STANDBY = "standby"
-    TAKING_OVER = "taking_over"
-    ACTIVE = "active"
-    HANDING_BACK = "handing_back"
-    PILOT = "pilot"
-    DISABLED = "disabled"
-    FAILSAFE = "failsafe"
-
-
-ENGAGED = frozenset({State.TAKING_OVER, State.ACTIVE, State.HANDING_BACK})
-
-
-# --------------------------------------------------------------------------- configuration
-
-
-@dataclass(frozen=True, kw_only=True)
-class FailsafeConfig:
-    """[failsafe]"""
-
-    heartbeat_timeout_s: float = _p("s", 0.0, lo_open=True, default=3.0)  # no autopilot HEARTBEAT
-    position_timeout_s: float = _p("s", 0.0, lo_open=True, default=2.0)  # no GLOBAL_POSITION_INT
-    require_gps_fix: bool = True  # GPS_RAW_INT.fix_type must be >= min_fix_type (unknown = no fix)
-    min_fix_type: int = _p("-", 0, 8, default=3)  # 3 = 3D fix
-    action: str = field(default="hold", metadata={"choices": ("hold", "none")})  # on heartbeat/position loss
-
-
-@dataclass(frozen=True, kw_only=True)
-class TakeoverConfig:
-    """[takeover]"""
-
-    mode: str = field(default="always", metadata={"choices": ("always", "on_risk")})
-    mu_on: float = _p("-", 0.0, 1.0, default=0.5)  # take over at mu_comp >= mu_on with TCPA > 0
-    mu_clear: float = _p("-", 0.0, 1.0, default=0.2)  # clear when every mu_comp < mu_clear (or TCPA <= 0)
-    give_way: bool = True  # an open encounter in which own ship gives way is a risk by itself
-    clear_s: float = _p("s", 0.0, default=10.0)  # clear this long before handing back
-    mode_timeout_s: float = _p("s", 0.0, lo_open=True, default=5.0)  # autopilot must switch mode within
-    resume_on_mode: bool = False  # always: resume after a pilot takeover when the mode comes back
-
-
-@dataclass(frozen=True, kw_only=True)
-class OperatorConfig:
-    """[operator] enable switch on an RC channel (RC_CHANNELS); channel 0 = no switch."""
-
-    channel: int = _p("-", 0, 18, default=0)
-    threshold_us: int = _p("us", 800, 2200, default=1700)
-    enabled_above: bool = True  # enabled when PWM >= threshold (false: when PWM < threshold)
-
-
-# --------------------------------------------------------------------------- inputs / outputs
-
-
-@dataclass(frozen=True)
-class RiskSummary:
-    """What the avoidance layer says about taking over and handing back."""
-
-    risk: bool = False
-    clear: bool = True
-    reason: str = ""
-    mmsi: int | None = None  # the target behind ``reason``
-
-
-@dataclass(frozen=True)
-class Inputs:
-    t_us: int
-    heartbeat_t_us: int | None = None  # receive time of the last autopilot HEARTBEAT
-    mode: str | None = None  # autopilot mode name ("MANUAL", "AUTO", "GUIDED", "HOLD", ...)
-    armed: bool = False
-    position_t_us: int | None = None  # receive time of the last GLOBAL_POSITION_INT
-    gps_fix: int | None = None  # GPS_RAW_INT.fix_type (None: never seen)
-    operator_pwm: int | None = None  # the operator channel from RC_CHANNELS (None: never seen)
-    risk: RiskSummary = field(default_factory=RiskSummary)
-
-
-@dataclass(frozen=True)
-class Action:
-    kind: str  # "set_mode" (arg: mode name), "handback" (AUTO at the next item), "release"
-    arg: str = ""
-
-
-@dataclass(frozen=True)
-class Transition:
-    t_us: int
-    old: State
-    new: State
-    reason: str
-
-    def __str__(self) -> str:
-        return f"{self.old} -> {self.new}: {self.reason}"
-
-
-@dataclass(frozen=True)
-class Output:
-    state: State
-    reason: str
-    command: bool = False
-    neutral: bool = False
-    actions: tuple[Action, ...] = ()
-    transition: Transition | None = None
-
-
-# --------------------------------------------------------------------------- risk summary
-
-
-def assess_risk(ids, mu_comp, tcpa, encounter, cfg: TakeoverConfig) -> RiskSummary:
-    """Risk / clear from one avoidance decision (arrays over targets; ``encounter`` names per target)."""
-    ids = np.asarray(ids, dtype=np.int64).reshape(-1)
-    if ids.size == 0:
-        return RiskSummary(False, True, "no targets")
-    mu = np.asarray(mu_comp, dtype=float).reshape(-1)
-    tc = np.asarray(tcpa, dtype=float).reshape(-1)
-    enc = tuple(encounter) if len(encounter) == ids.size else ("none",) * ids.size
-    closing = tc > 0
-    hot = closing & (mu >= cfg.mu_on)
-    give = np.array([cfg.give_way and e in GIVE_WAY_ENCOUNTERS for e in enc], dtype=bool)
-    if hot.any() or give.any():
-        score = np.where(hot | give, mu, -1.0)
-        i = int(np.argmax(score))
-        why = f"give-way {enc[i]}" if give[i] else "collision risk"
-        return RiskSummary(True, False, f"{why}: MMSI {int(ids[i])} mu {mu[i]:.2f} TCPA {tc[i]:.0f} s",
-                           int(ids[i]))
-    still = closing & (mu >= cfg.mu_clear)
-    if still.any():
-        i = int(np.argmax(np.where(still, mu, -1.0)))
-        return RiskSummary(False, False, f"MMSI {int(ids[i])} mu {mu[i]:.2f} TCPA {tc[i]:.0f} s", int(ids[i]))
-    return RiskSummary(False, True, "clear")
+__all__ = ["ENGAGED", "GIVE_WAY_ENCOUNTERS", "Action", "AutopilotFailsafeConfig", "FailsafeConfig", "FailsafeMachine",
+           "Inputs", "ModeChange", "OperatorConfig", "Output", "RiskSummary", "State", "TakeoverConfig", "Transition",
+           "assess_risk"]
 
 
 # --------------------------------------------------------------------------- the machine
@@ -178,8 +60,9 @@ class FailsafeMachine:
     """One instance per daemon run. ``required_mode``: the autopilot mode the output needs."""
 
     def __init__(self, failsafe: FailsafeConfig, takeover: TakeoverConfig, operator: OperatorConfig,
-                 required_mode: str):
+                 required_mode: str, autopilot: AutopilotFailsafeConfig | None = None):
         self.fs, self.to, self.op = failsafe, takeover, operator
+        self.ap = autopilot or AutopilotFailsafeConfig()
         self.required_mode = required_mode
         self.state = State.WAITING
         self.reason = "starting"
@@ -187,6 +70,12 @@ class FailsafeMachine:
         self.since_us: int | None = None
         self.engaged = False  # the daemon was driving the boat (set in TAKING_OVER/ACTIVE/HANDING_BACK)
         self.pilot_latched = False
+        self.autopilot_fs: ModeChange | None = None  # the autopilot failsafe that took the boat from us
+        self._leaving_us: int | None = None  # the mode left ours at this time, not classified yet
+        self._seen_change_us: int | None = None  # the latest ModeChange consumed
+        self._reengage_after_us: int | None = None
+        self._pilot_change: ModeChange | None = None
+        self._takeover_from: str | None = None  # the mode a takeover starts from (AUTO, or HOLD after a failsafe)
         self._clear_since_us: int | None = None
         self._pending_since_us: int | None = None  # TAKING_OVER / HANDING_BACK request time
         self._retry_after_us: int | None = None
@@ -203,7 +92,7 @@ class FailsafeMachine:
         return (pwm >= self.op.threshold_us) if self.op.enabled_above else (pwm < self.op.threshold_us)
 
     def _failsafe(self, i: Inputs) -> tuple[str, str, bool] | None:
-        """(cause, reason, take the configured action) when a failsafe applies."""
+        """(cause, reason, take the configured action) when a failsafe of ours applies."""
         t = i.t_us
         if i.heartbeat_t_us is None:
             return None  # never seen: WAITING, not a loss
@@ -213,12 +102,17 @@ class FailsafeMachine:
         if i.position_t_us is not None:
             age = (t - i.position_t_us) / US
             if age > self.fs.position_timeout_s:
-                return "position", f"no position for {age:.1f} s (> {self.fs.position_timeout_s:g} s)", True
+                why = f"no valid position for {age:.1f} s (> {self.fs.position_timeout_s:g} s)"
+                return "position", why + (f": {i.own_rejected}" if i.own_rejected else ""), True
+            if self.autopilot_fs is not None:
+                return None  # the autopilot has the boat; its failsafe's own logic waits for health
             if self.fs.require_gps_fix:
                 if i.gps_fix is None:
                     return "gps_fix", "no GPS fix (no GPS_RAW_INT)", False
                 if i.gps_fix < self.fs.min_fix_type:
                     return "gps_fix", f"no GPS fix (fix type {i.gps_fix} < {self.fs.min_fix_type})", False
+            if self.fs.require_healthy_estimator and not i.health_ok and (self.state in ENGAGED or self.engaged):
+                return "estimator", f"autopilot estimator unhealthy: {i.health_reason}", False
         return None
 
     # -- the step
@@ -231,7 +125,7 @@ class FailsafeMachine:
             transition = Transition(i.t_us, prev, new, reason)
             self.transitions.append(transition)
             self.since_us = i.t_us
-            if new in (State.PILOT, State.DISABLED) and (prev in ENGAGED or self.engaged):
+            if new in (State.PILOT, State.DISABLED, State.AUTOPILOT_FAILSAFE) and (prev in ENGAGED or self.engaged):
                 actions.append(Action("release"))  # hand the channels back at once (rc_override)
         if new != State.FAILSAFE:
             self._hold_sent = False
@@ -252,7 +146,8 @@ class FailsafeMachine:
         enabled = self.operator_enabled(i.operator_pwm)
         was, self._operator_enabled = self._operator_enabled, enabled
         if not enabled:
-            self._clear_since_us = self._pending_since_us = None
+            self._clear_since_us = self._pending_since_us = self._leaving_us = None
+            self.autopilot_fs = None  # the operator took the daemon off: nothing to re-engage
             if i.operator_pwm is None:
                 return State.DISABLED, "operator", f"operator switch (RC{self.op.channel}) not seen yet"
             if self.state == State.DISABLED and self.cause == "operator":
@@ -260,35 +155,143 @@ class FailsafeMachine:
             return State.DISABLED, "operator", f"operator switch RC{self.op.channel} off ({i.operator_pwm} us)"
         if was is False:
             self.pilot_latched = False  # switch off -> on re-arms after a pilot takeover
-        # 2. failsafes
+        # 2. a classified mode change that took the boat from us
+        self._note_mode_change(i)
+        # 3. failsafes of ours
         fs = self._failsafe(i)
         if fs is not None:
             cause, reason, act = fs
             if act and self.fs.action == "hold" and not self._hold_sent and (self.state in ENGAGED or self.engaged):
                 actions.append(Action("set_mode", "HOLD"))
                 self._hold_sent = True
-            self._clear_since_us = self._pending_since_us = None
+            self._clear_since_us = self._pending_since_us = self._leaving_us = None
             if self.state == State.FAILSAFE and self.cause == cause:
                 return self._keep(State.FAILSAFE)
             return State.FAILSAFE, cause, reason
         if i.heartbeat_t_us is None or i.mode is None:
             return State.WAITING, "no_heartbeat", "no autopilot heartbeat yet"
         if i.position_t_us is None:
-            return State.WAITING, "no_position", "no position yet"
-        # 3. mode logic
+            return State.WAITING, "no_position", "no position yet" + (f" ({i.own_rejected})" if i.own_rejected else "")
+        # 4. the autopilot's own failsafe has the boat
+        if self.autopilot_fs is not None:
+            got = self._autopilot_failsafe(i, actions)
+            if got is not None:
+                return got
+        # 5. the mode left ours and is being classified
+        if self.state == State.PILOT and self.cause == "leaving" and self.pilot_latched:
+            return self._pilot(i, self._pilot_change)  # classified as a pilot: say how
+        if self._leaving_us is not None:
+            if i.mode == self.required_mode:  # left and back before it was classified: a pilot all the same
+                self._leaving_us = None
+                if not (self.to.mode == "always" and self.to.resume_on_mode):
+                    return self._pilot(i, None)
+                self.pilot_latched = True  # resume_on_mode: _always resumes at once
+            elif (i.t_us - self._leaving_us) / US <= self.ap.settle_s + 1.0:
+                return self._keep(State.PILOT)
+            else:  # never classified: a pilot
+                self._leaving_us = None
+                return self._pilot(i, "")
+        # 6. mode logic
         if self.to.mode == "always":
             return self._always(i)
         return self._on_risk(i, actions)
 
-    def _pilot(self, i: Inputs) -> tuple[State, str, str]:
+    # -- mode changes
+    def _note_mode_change(self, i: Inputs) -> None:
+        """Consume a newly classified mode change: an autopilot failsafe or a pilot that took the boat from us
+        (we were engaged, or were classifying a mode that left ours)."""
+        mc = i.mode_change
+        if mc is None or (self._seen_change_us is not None and mc.t_us <= self._seen_change_us):
+            return
+        self._seen_change_us = mc.t_us
+        ours = self.engaged or self.state in ENGAGED or self._leaving_us is not None \
+            or (self.state == State.FAILSAFE and self.engaged)
+        if not ours or mc.kind == "ours" or mc.old == mc.new:
+            return
+        if self._leaving_us is not None and mc.t_us < self._leaving_us:
+            return
+        self._leaving_us = None
+        if mc.kind == "failsafe":
+            self.autopilot_fs = mc
+            self._reengage_after_us = None
+            self._clear_since_us = self._pending_since_us = None
+        else:
+            self.autopilot_fs = None
+            self.pilot_latched = True
+            self._pilot_change = mc
+
+    def _left(self, i: Inputs) -> tuple[State, str, str]:
+        """The autopilot left the mode we command: a failsafe or a pilot, once classified."""
+        self._clear_since_us = self._pending_since_us = None
+        mc = i.mode_change
+        if mc is not None and mc.new == i.mode and mc.kind != "ours" and (i.t_us - mc.t_us) / US < 1.0 \
+                and (self._seen_change_us is None or mc.t_us > self._seen_change_us):
+            self._note_mode_change(i)  # classified in this very tick
+        if self.autopilot_fs is not None:
+            return self._ap_fs_state(i, "")
+        if self.pilot_latched:
+            return self._pilot(i, self._pilot_change)
+        self._leaving_us = i.t_us
+        return State.PILOT, "leaving", f"autopilot left {self.required_mode} for {i.mode}: classifying"
+
+    def _pilot(self, i: Inputs, mc) -> tuple[State, str, str]:
         self.pilot_latched = True
         self._clear_since_us = self._pending_since_us = None
+        if isinstance(mc, ModeChange) and mc.kind == "pilot":
+            return State.PILOT, f"pilot:{mc.cause}", mc.describe()
         return State.PILOT, "pilot", f"pilot took over: autopilot left {self.required_mode} for {i.mode}"
+
+    def _ap_fs_state(self, i: Inputs, why: str) -> tuple[State, str, str]:
+        mc = self.autopilot_fs
+        react = self.ap.reaction(mc.cause)
+        text = f"{mc.describe()}; reaction {react}" + (f": {why}" if why else "")
+        key = f"autopilot:{mc.cause}:{why.split(':')[0] if why else ''}"
+        if self.state == State.AUTOPILOT_FAILSAFE and self.cause == key:
+            return self._keep(State.AUTOPILOT_FAILSAFE)
+        return State.AUTOPILOT_FAILSAFE, key, text
+
+    def _autopilot_failsafe(self, i: Inputs, actions: list[Action]) -> tuple[State, str, str] | None:
+        """After an autopilot failsafe took the boat: its reaction (``[failsafe.autopilot]``). None: resolved,
+        continue with the mode logic."""
+        mc, req, t = self.autopilot_fs, self.required_mode, i.t_us
+        react = self.ap.reaction(mc.cause)
+        if i.mode == req and i.armed:
+            self.autopilot_fs = None
+            self._clear_since_us = None
+            return State.ACTIVE, "active", f"re-engaged in {req} after the autopilot failsafe ({mc.cause})"
+        if self.to.mode == "on_risk" and i.mode == "AUTO":
+            self.autopilot_fs = None  # the autopilot went back to its mission
+            return None
+        if react == "stand_down":
+            return self._ap_fs_state(i, "standing down (operator switch off/on or the mode back resumes)")
+        if i.mode_pending:
+            return self._ap_fs_state(i, "")
+        cleared = mc.cause not in i.failsafe_active and (i.health_ok or not self.fs.require_healthy_estimator)
+        if not cleared:
+            why = i.health_reason if not i.health_ok else f"{mc.cause} failsafe active"
+            return self._ap_fs_state(i, f"waiting for it to clear: {why}")
+        if not i.armed:
+            return self._ap_fs_state(i, "cleared, autopilot disarmed")
+        if react == "reengage_on_risk" and self.to.mode == "on_risk":
+            if not i.risk.risk:
+                return self._ap_fs_state(i, "cleared, watching: taking over again on risk")
+            self.autopilot_fs = None
+            self._pending_since_us = t
+            self._takeover_from = i.mode
+            actions.append(Action("set_mode", req))
+            return State.TAKING_OVER, "taking_over", f"taking over ({req}) after the autopilot failsafe: {i.risk.reason}"
+        if self._reengage_after_us is None or t >= self._reengage_after_us:
+            self._reengage_after_us = t + round(self.to.mode_timeout_s * US)
+            actions.append(Action("set_mode", req))
+        return self._ap_fs_state(i, f"cleared: re-engaging ({req} requested)")
 
     def _waiting(self, cause: str, reason: str) -> tuple[State, str, str]:
         if self.state == State.WAITING and self.cause == cause:
             return self._keep(State.WAITING)
         return State.WAITING, cause, reason
+
+    def _healthy(self, i: Inputs) -> bool:
+        return i.health_ok or not self.fs.require_healthy_estimator
 
     def _always(self, i: Inputs) -> tuple[State, str, str]:
         req = self.required_mode
@@ -300,7 +303,7 @@ class FailsafeMachine:
                 return self._keep(State.PILOT)
         if self.state == State.ACTIVE:
             if not in_mode:
-                return self._pilot(i)
+                return self._left(i)
             if not i.armed:
                 return State.WAITING, "disarmed", f"autopilot disarmed in {req}"
             return self._keep(State.ACTIVE)
@@ -308,6 +311,8 @@ class FailsafeMachine:
             return self._waiting(f"mode:{i.mode}", f"autopilot in {i.mode}, waiting for {req}")
         if not i.armed:
             return self._waiting("disarmed", f"autopilot in {req} but disarmed")
+        if not self._healthy(i):
+            return self._waiting("estimator", f"autopilot estimator not healthy: {i.health_reason}")
         return State.ACTIVE, "active", f"autopilot armed in {req}: commanding"
 
     def _on_risk(self, i: Inputs, actions: list[Action]) -> tuple[State, str, str]:
@@ -323,8 +328,8 @@ class FailsafeMachine:
             if i.mode == req:
                 self._clear_since_us = None
                 return State.ACTIVE, "active", f"took over in {req}"
-            if i.mode != "AUTO":
-                return self._pilot(i)
+            if i.mode not in ("AUTO", self._takeover_from):
+                return self._left(i)
             if self._pending_since_us is not None and t - self._pending_since_us > timeout:
                 self._pending_since_us = None
                 self._retry_after_us = t + timeout
@@ -335,14 +340,14 @@ class FailsafeMachine:
                 self._pending_since_us = None
                 return State.STANDBY, "handed_back", "handed back to AUTO"
             if i.mode != req:
-                return self._pilot(i)
+                return self._left(i)
             if self._pending_since_us is not None and t - self._pending_since_us > timeout:
                 self._pending_since_us = self._clear_since_us = None
                 return State.ACTIVE, "handback_failed", "hand-back failed: autopilot did not switch to AUTO"
             return self._keep(State.HANDING_BACK)
         if st == State.ACTIVE:
             if i.mode != req:
-                return self._pilot(i)
+                return self._left(i)
             if risk.clear:
                 if self._clear_since_us is None:
                     self._clear_since_us = t
@@ -355,14 +360,17 @@ class FailsafeMachine:
             return self._keep(State.ACTIVE)
         # STANDBY / WAITING / recovering from FAILSAFE or DISABLED
         if i.mode != "AUTO":
-            if st == State.FAILSAFE and self.engaged and i.mode == req and i.armed:
+            if st == State.FAILSAFE and self.engaged and i.mode == req and i.armed and self._healthy(i):
                 return State.ACTIVE, "active", f"failsafe cleared, still in {req}: commanding"
             return self._waiting(f"mode:{i.mode}", f"autopilot in {i.mode}, waiting for AUTO")
         if not i.armed:
             return self._waiting("disarmed", "autopilot in AUTO but disarmed")
+        if not self._healthy(i):
+            return self._waiting("estimator", f"autopilot in AUTO, estimator not healthy: {i.health_reason}")
         if risk.risk and (self._retry_after_us is None or t >= self._retry_after_us):
             self._retry_after_us = None
             self._pending_since_us = t
+            self._takeover_from = "AUTO"
             actions.append(Action("set_mode", req))
             return State.TAKING_OVER, "taking_over", f"taking over ({req}): {risk.reason}"
         if st == State.STANDBY:

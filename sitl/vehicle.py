@@ -75,6 +75,15 @@ def add_arguments(ap) -> None:
                     help="behave like Rover <= 4.6 without SET_MESSAGE_INTERVAL: SYSID_MYGCS, REQUEST_DATA_STREAM only")
     ap.add_argument("--rc", action="append", metavar="CH=PWM",
                     help="simulated RC receiver: channel CH reads PWM µs (e.g. an operator switch), repeatable")
+    ap.add_argument("--ekf-ready-after", type=float, default=0.0, metavar="S",
+                    help="the simulated EKF has a position only from S s of vehicle time (see sitl/vehicle_modes.py)")
+    ap.add_argument("--ekf-origin-after", type=float, default=None, metavar="S",
+                    help="the EKF origin / home is set at S s (default: with --ekf-ready-after); before it arming is "
+                         "refused, between the two Rover arms and then goes to its EKF failsafe")
+    ap.add_argument("--ekf-lost", action="append", metavar="T:DURATION",
+                    help="the EKF loses its position estimate for DURATION s from T s (repeatable)")
+    ap.add_argument("--param", action="append", metavar="NAME=VALUE",
+                    help="set an autopilot parameter at start (e.g. FS_GCS_ENABLE=1, MODE_CH=5), repeatable")
     ap.add_argument("--print-state", type=float, default=0.0, metavar="SECONDS",
                     help="print the true state as a JSON line every SECONDS of simulated time")
 
@@ -91,6 +100,16 @@ def run_vehicle(args) -> int:
                            ais_udp=[addr(s) for s in (args.ais_udp or [])], print_state_s=args.print_state,
                            wait_driven=args.start_when_driven, record=args.record)
 
+    from .vehicle_failsafe import EkfModel, parse_ekf_lost
+
+    ready = max(0.0, args.ekf_ready_after)
+    origin = ready if args.ekf_origin_after is None else max(0.0, args.ekf_origin_after)
+    server.ap.ekf = EkfModel(origin, ready, tuple(parse_ekf_lost(s) for s in (args.ekf_lost or [])))
+    for spec in args.param or []:
+        name, _, value = spec.partition("=")
+        if name not in server.ap.params:
+            raise ValueError(f"--param {spec!r}: unknown parameter {name!r}")
+        server.ap.params[name] = float(value)
     for spec in args.rc or []:
         ch, _, pwm = spec.partition("=")
         server.ap.radio[int(ch)] = int(pwm)

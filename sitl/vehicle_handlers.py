@@ -30,7 +30,10 @@ STREAMED = {
     mav.MAVLINK_MSG_ID_RC_CHANNELS: mav.MAV_DATA_STREAM_RC_CHANNELS,
     mav.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: mav.MAV_DATA_STREAM_POSITION,
     mav.MAVLINK_MSG_ID_ATTITUDE: mav.MAV_DATA_STREAM_EXTRA1,
+    mav.MAVLINK_MSG_ID_EKF_STATUS_REPORT: mav.MAV_DATA_STREAM_EXTRA3,
 }
+# Sent only at a requested interval (SET_MESSAGE_INTERVAL) or on MAV_CMD_REQUEST_MESSAGE, once there is one.
+ON_REQUEST = {mav.MAVLINK_MSG_ID_HOME_POSITION, mav.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN}
 DEFAULT_INTERVAL_S = 1.0  # "about 1 Hz until rates are requested"
 
 
@@ -95,9 +98,9 @@ class InboundHandlers:
     def _command(self, ep: _Endpoint, cmd: int, p: tuple) -> int:
         A, F, U = mav.MAV_RESULT_ACCEPTED, mav.MAV_RESULT_FAILED, mav.MAV_RESULT_UNSUPPORTED
         if cmd == mav.MAV_CMD_COMPONENT_ARM_DISARM:
-            self.ap.arm(p[0] >= 0.5)
+            ok = self.ap.arm(p[0] >= 0.5, self.t)  # refused with "PreArm: ..." before the EKF has an origin
             self._broadcast_message(mav.MAVLINK_MSG_ID_HEARTBEAT)
-            return A
+            return A if ok else F
         if cmd == mav.MAV_CMD_DO_SET_MODE:
             if not int(p[0]) & mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
                 return U
@@ -108,7 +111,7 @@ class InboundHandlers:
             if self.legacy:
                 return U
             mid, us = int(p[0]), p[1]
-            if mid not in STREAMED:
+            if mid not in STREAMED and mid not in ON_REQUEST:
                 return F
             self.intervals[mid] = DEFAULT_INTERVAL_S if us == 0 else -1.0 if us < 0 else us / 1e6
             self._next_send[mid] = self.t
@@ -131,6 +134,9 @@ class InboundHandlers:
         if msg.base_mode & mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
             self.ap.set_mode(int(msg.custom_mode), self.t)
             self._broadcast_message(mav.MAVLINK_MSG_ID_HEARTBEAT)
+
+    def _on_heartbeat(self, ep: _Endpoint, msg) -> None:
+        self.ap.heartbeat_from(msg.get_srcSystem(), self.t)  # the GCS failsafe watches MAV_GCS_SYSID's heartbeat
 
     def _on_request_data_stream(self, ep: _Endpoint, msg) -> None:
         for mid, stream in STREAMED.items():

@@ -323,6 +323,8 @@ class VehicleServer(InboundHandlers):
             self._send(ep, "heartbeat", mav.MAV_TYPE_SURFACE_BOAT, mav.MAV_AUTOPILOT_ARDUPILOTMEGA, base, ap.mode,
                        status)
         elif mid == mav.MAVLINK_MSG_ID_GLOBAL_POSITION_INT:
+            if not ap.ekf.origin_set(self.t):  # no EKF origin: Rover sends its unset location, 0/0
+                lat_i = lon_i = 0
             self._send(ep, "global_position_int", self.boot_ms, lat_i, lon_i, alt_mm, 0,
                        int(round(s.vn * 100)), int(round(s.ve * 100)), 0, hdg_cd)
         elif mid == mav.MAVLINK_MSG_ID_ATTITUDE:
@@ -335,7 +337,8 @@ class VehicleServer(InboundHandlers):
             sensors = (mav.MAV_SYS_STATUS_SENSOR_3D_GYRO | mav.MAV_SYS_STATUS_SENSOR_3D_ACCEL
                        | mav.MAV_SYS_STATUS_SENSOR_3D_MAG | mav.MAV_SYS_STATUS_SENSOR_GPS
                        | mav.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS | mav.MAV_SYS_STATUS_AHRS)
-            self._send(ep, "sys_status", sensors, sensors, sensors, 100, 12600, -1, -1, 0, 0, 0, 0, 0, 0)
+            health = sensors if ap.ekf.position_ok(self.t) else sensors & ~mav.MAV_SYS_STATUS_AHRS
+            self._send(ep, "sys_status", sensors, sensors, health, 100, 12600, -1, -1, 0, 0, 0, 0, 0, 0)
         elif mid == mav.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW:
             left, right = ap.servo_pwm()
             self._send(ep, "servo_output_raw", int(self.t * 1e6) & 0xFFFFFFFF, 0, left, 0, right, 0, 0, 0, 0, 0)
@@ -354,6 +357,14 @@ class VehicleServer(InboundHandlers):
                     | mav.MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET | mav.MAV_PROTOCOL_CAPABILITY_MISSION_FLOAT)
             version = (4 << 24) | ((6 if self.legacy else 7) << 16) | (0 << 8) | mav.FIRMWARE_VERSION_TYPE_OFFICIAL
             self._send(ep, "autopilot_version", caps, version, 0, 0, 0, [0] * 8, [0] * 8, [0] * 8, 0, 0, 0x5A11)
+        elif mid == mav.MAVLINK_MSG_ID_EKF_STATUS_REPORT:
+            self._send(ep, "ekf_status_report", ap.ekf.flags(self.t), 0.1, 0.1, 0.1, 0.1, 0.0, 0.0)
+        elif mid in (mav.MAVLINK_MSG_ID_HOME_POSITION, mav.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN) \
+                and not ap.ekf.origin_set(self.t):
+            return False  # no home / origin yet: nothing to send (ArduPilot refuses the request)
+        elif mid == mav.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN:
+            self._send(ep, "gps_global_origin", int(round(self.world.origin[0] * 1e7)),
+                       int(round(self.world.origin[1] * 1e7)), alt_mm, int(self.t * 1e6))
         elif mid == mav.MAVLINK_MSG_ID_HOME_POSITION:
             self._send(ep, "home_position", int(round(self.world.origin[0] * 1e7)),
                        int(round(self.world.origin[1] * 1e7)), alt_mm, 0, 0, 0, [1, 0, 0, 0], 0, 0, 0)

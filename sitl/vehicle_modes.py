@@ -16,6 +16,26 @@ Rules copied from ArduPilot Rover (4.5-4.7) as seen in its SITL (DESIGN §8):
   target for 3 s -> "target not received last 3secs, stopping" and stop.
 - AUTO: NAV_WAYPOINT items (seq 0 is home, as ArduPilot stores it); stops after the last one.
 - HOLD and disarmed: zero thrust, servos at trim.
+
+Estimator and failsafes (`EkfModel`, ``RoverAutopilot.update_failsafes``), from ArduPilot's source:
+- EKF not ready at boot (``--ekf-origin-after`` / ``--ekf-ready-after``): before the origin, EKF_STATUS_REPORT
+  has only ATTITUDE (+ CONST_POS_MODE), no HOME_POSITION / GPS_GLOBAL_ORIGIN, GLOBAL_POSITION_INT lat/lon 0
+  (GCS_MAVLINK::send_global_position_int sends the unset location), arming refused with
+  "PreArm: AHRS: waiting for home" (AP_Arming GPS checks). With the origin but not yet a position, the flags
+  have a predicted position only (PRED_POS_HORIZ_ABS, CONST_POS_MODE): Rover arms (disarmed it accepts a
+  predicted position), and once armed Rover/ekf_check.cpp counts 10 bad checks at 10 Hz -> "EKF variance",
+  "EKF failsafe!" and HOLD when the mode requires a position (GUIDED, AUTO; not MANUAL), cleared after as
+  many good checks: "EKF failsafe cleared" (the mode stays HOLD). ``--ekf-lost T:DUR`` loses the position
+  estimate for DUR s from T. Armed, Mode::enter refuses GUIDED / AUTO without a good position
+  ("Flight mode change failed").
+- GCS failsafe (FS_GCS_ENABLE, FS_GCS_TIMEOUT, FS_TIMEOUT, FS_ACTION; Rover.cpp gcs_failsafe_check and
+  failsafe.cpp failsafe_trigger): no HEARTBEAT from MAV_GCS_SYSID for FS_GCS_TIMEOUT s, once one was seen,
+  for FS_TIMEOUT s more -> "GCS Failsafe", RC overrides cleared, FS_ACTION (2: HOLD; not when already in
+  HOLD); back -> "GCS Failsafe Cleared".
+- RC mode switch (MODE_CH, MODE1..MODE6; RC_Channel::read_mode_switch bands 1231/1361/1491/1621/1750 µs):
+  a change of the switch position sets that mode. ArduPilot also applies the position at boot; here the
+  first reading only sets the reference, and MODE_CH defaults to 0 (off) where Rover's default is 8, so
+  that ``--rc 8=...`` operator switches do not change modes.
 """
 
 from __future__ import annotations
@@ -23,7 +43,20 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-MANUAL, ACRO, STEERING, HOLD, LOITER, AUTO, RTL, GUIDED = 0, 1, 3, 4, 5, 10, 11, 15
+from .vehicle_failsafe import (
+    ACRO,
+    AUTO,
+    GUIDED,
+    HOLD,
+    LOITER,
+    MANUAL,
+    REQUIRES_POSITION,
+    RTL,
+    STEERING,
+    EkfModel,
+    RoverFailsafes,
+)
+
 MODE_NAMES = {MANUAL: "MANUAL", ACRO: "ACRO", STEERING: "STEERING", HOLD: "HOLD", LOITER: "LOITER",
               AUTO: "AUTO", RTL: "RTL", GUIDED: "GUIDED"}
 SUPPORTED_MODES = (MANUAL, HOLD, AUTO, GUIDED)
@@ -54,6 +87,9 @@ def default_params(wp_speed: float = 2.0, legacy: bool = False) -> dict[str, flo
         "RC3_MIN": 1100.0, "RC3_MAX": 1900.0, "RC3_TRIM": 1500.0,
     }
     p["SYSID_MYGCS" if legacy else "MAV_GCS_SYSID"] = 255.0
+    p.update({"FS_GCS_TIMEOUT": 5.0, "FS_TIMEOUT": 1.5, "FS_ACTION": 2.0, "FS_EKF_ACTION": 1.0,
+              "FS_EKF_THRESH": 0.8, "MODE_CH": 0.0, "MODE1": float(MANUAL), "MODE2": float(HOLD),
+              "MODE3": float(AUTO), "MODE4": float(GUIDED), "MODE5": float(MANUAL), "MODE6": float(HOLD)})
     return p
 
 
@@ -122,7 +158,7 @@ class MissionItem:
 
 
 @dataclass
-class RoverAutopilot:
+class RoverAutopilot(RoverFailsafes):
     params: dict[str, float] = field(default_factory=default_params)
     gains: Gains = field(default_factory=Gains)
     mode: int = MANUAL
@@ -141,6 +177,15 @@ class RoverAutopilot:
     texts: list[tuple[int, str]] = field(default_factory=list)  # (severity, text) to send
     reached: list[int] = field(default_factory=list)  # MISSION_ITEM_REACHED to send
     cmd: tuple[float, float] = (0.0, 0.0)  # last thruster commands (left, right)
+    ekf: EkfModel = field(default_factory=EkfModel)
+    failsafe_ekf: bool = False
+    _ekf_fail_count: int = 0
+    _ekf_warned: bool = False
+    _next_check_t: float = 0.0
+    _gcs_seen_t: float | None = None
+    _fs_bits_since: float | None = None
+    _fs_triggered: bool = False
+    _mode_switch_pos: int | None = None
 
     # ---------------------------------------------------------------- params
     @property
@@ -155,6 +200,10 @@ class RoverAutopilot:
     def set_mode(self, mode: int, t: float) -> bool:
         if mode not in SUPPORTED_MODES:
             return False
+        if mode != self.mode and self.armed and mode in REQUIRES_POSITION \
+                and not (self.position_ok(t) and not self.failsafe_ekf):
+            self.texts.append((4, "Flight mode change failed"))  # Mode::enter refused: requires position
+            return False
         if mode == AUTO and not self.nav_items():
             self.texts.append((4, "AUTO: no mission"))
             return False
@@ -167,7 +216,11 @@ class RoverAutopilot:
         self.mode = mode
         return True
 
-    def arm(self, arm: bool) -> bool:
+    def arm(self, arm: bool, t: float = math.inf) -> bool:
+        """Arm (pre-arm check: home must be set) or disarm; False when refused."""
+        if arm and not self.armed and not self.ekf.origin_set(t):
+            self.texts.append((3, "PreArm: AHRS: waiting for home"))
+            return False
         self.armed = bool(arm)
         if not arm:
             self.cmd = (0.0, 0.0)
@@ -240,6 +293,7 @@ class RoverAutopilot:
     # ---------------------------------------------------------------- step
     def step(self, t: float, s: VehicleTruth) -> tuple[float, float]:
         """Thruster commands (left, right) in [-1, 1] for this step."""
+        self.update_failsafes(t)
         cmd = (0.0, 0.0)
         if self.mode == MANUAL:
             if int(self.params.get("PILOT_STEER_TYPE", 0)) == 1:

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from companion.autopilot_health import ModeChange
 from companion.failsafe import (
     Action,
     FailsafeConfig,
@@ -26,11 +27,15 @@ def machine(takeover="always", required="MANUAL", channel=0, action="hold", **to
                            OperatorConfig(channel=channel, threshold_us=1700), required)
 
 
-def ok(t_s, mode="MANUAL", armed=True, fix=3, pwm=None, risk=None, hb=None, pos=None):
+def ok(t_s, mode="MANUAL", armed=True, fix=3, pwm=None, risk=None, hb=None, pos=None, **kw):
     t = int(t_s * S)
     return Inputs(t_us=t, heartbeat_t_us=t if hb is None else int(hb * S), mode=mode, armed=armed,
                   position_t_us=t if pos is None else int(pos * S), gps_fix=fix, operator_pwm=pwm,
-                  risk=risk or RiskSummary())
+                  risk=risk or RiskSummary(), **kw)
+
+
+def change(t_s, old, new, kind, cause, detail=""):
+    return ModeChange(int(t_s * S), old, new, kind, cause, detail)
 
 
 RISK = RiskSummary(True, False, "collision risk: MMSI 257001000 mu 0.70 TCPA 40 s", 257001000)
@@ -78,7 +83,7 @@ def test_position_loss():
     m = machine()
     m.update(ok(0.0))
     out = m.update(ok(2.5, pos=0.0))
-    assert out.state == State.FAILSAFE and "no position for 2.5 s" in out.reason
+    assert out.state == State.FAILSAFE and "no valid position for 2.5 s" in out.reason
     assert out.neutral and out.actions == (Action("set_mode", "HOLD"),)
 
 
@@ -113,8 +118,9 @@ def test_failsafe_while_not_engaged_sends_nothing():
 def test_pilot_takeover_latched_until_operator_toggle():
     m = machine(channel=8)
     m.update(ok(0.0, pwm=1900))
-    out = m.update(ok(0.1, mode="HOLD", pwm=1900))
-    assert out.state == State.PILOT and out.reason == "pilot took over: autopilot left MANUAL for HOLD"
+    out = m.update(ok(0.1, mode="HOLD", pwm=1900, mode_change=change(0.1, "MANUAL", "HOLD", "pilot", "rc",
+                                                                     "RC5 1100 -> 1900 us")))
+    assert out.state == State.PILOT and out.reason.startswith("pilot took over by RC mode switch: RC5")
     assert not out.command and Action("release") in out.actions
     out = m.update(ok(0.2, pwm=1900))  # back in MANUAL: still latched (could be the pilot's own sticks)
     assert out.state == State.PILOT and not out.command
