@@ -51,6 +51,7 @@ from companion.daemon_io import (
     AutopilotStatus,
     AutopilotWatch,
     LateInputs,
+    OwnStateGate,
     TargetTracking,
     TickInputs,
     bring_up,
@@ -122,6 +123,7 @@ class Daemon:
         self.fsm = FailsafeMachine(cfg.failsafe, cfg.takeover, cfg.operator, cfg.required_mode,
                                    cfg.autopilot_failsafe)
         self.watch = AutopilotWatch(cfg)  # the autopilot's health and who changed its mode
+        self.own_gate = OwnStateGate(cfg, self.boat)  # own state validated (companion/own_state_check.py)
         self.stats = LoopStats()
         self.taps: list[Callable[[str, int, Any], None]] = []  # recorder hook: (kind, t_us, record)
         self.mission_seqs: list[int | None] = []  # per route waypoint: its mission seq (None: start point)
@@ -159,7 +161,7 @@ class Daemon:
         self.out(f"companion: connecting {cfg.mavlink.connection} (output {cfg.output.mode}, takeover "
                  f"{cfg.takeover.mode}, time scale {self.time_scale:g})")
         bring_up(link, cfg, self.watch)
-        own = wait_position(link, self.now_us, cfg.mavlink.heartbeat_timeout_s)
+        own = wait_position(link, self.now_us, cfg.mavlink.heartbeat_timeout_s, self.own_gate)
         route, self.mission_seqs = build_route(cfg.route, link, own)
         self.pipeline = Pipeline(self.method, self.boat, route, cfg.pipeline_mode)
         if cfg.route.from_mission:
@@ -190,7 +192,7 @@ class Daemon:
 
     # ------------------------------------------------------------------ inputs
     def poll(self, t_us: int) -> TickInputs:
-        rec = gather_inputs(self.link, self.ais_link, self.cfg, t_us, self.watch)
+        rec = gather_inputs(self.link, self.ais_link, self.cfg, t_us, self.watch, self.own_gate)
         self.stats.late_inputs += self._late.count(rec.own)
         self._tap("inputs", t_us, rec)
         return rec

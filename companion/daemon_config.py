@@ -15,6 +15,7 @@ Sections (see ``config/rover.toml`` for a documented example):
 - ``[announce]``: STATUSTEXT / NAMED_VALUE_FLOAT rate limits.
 - ``[start]``: set the mode / arm at start.
 - ``[origin]``: the local NED origin (else the first position fix).
+- ``[own_state]``: plausibility limits of own state (`companion.own_state_check.OwnStateCheckConfig`).
 - ``[status]``: status-line interval.
 """
 
@@ -32,6 +33,7 @@ from companion.failsafe import FailsafeConfig, OperatorConfig, TakeoverConfig
 from companion.links.ais import AISConfig
 from companion.links.mavlink import MavlinkConfig
 from companion.links.mavlink_out import OutputConfig
+from companion.own_state_check import OwnStateCheckConfig
 
 __all__ = ["AISSources", "AnnounceConfig", "DaemonConfig", "OriginConfig", "RouteConfig", "StartConfig",
            "StatusConfig", "load_daemon_config"]
@@ -113,6 +115,7 @@ class DaemonConfig:
     start: StartConfig
     origin: OriginConfig | None
     status: StatusConfig
+    own_state: OwnStateCheckConfig = OwnStateCheckConfig()
 
     @property
     def required_mode(self) -> str:
@@ -121,7 +124,7 @@ class DaemonConfig:
 
 
 _SECTIONS = ("mavlink", "output", "ais", "route", "takeover", "failsafe", "operator", "announce", "start",
-             "origin", "status")
+             "origin", "status", "own_state")
 _TOP = ("method", "boat", "pipeline_mode")
 
 
@@ -171,6 +174,7 @@ def daemon_config_from_dict(data: dict[str, Any], path: Path | None = None) -> D
     start = build(StartConfig, _table(data, "start"), "start.")
     origin = build(OriginConfig, _table(data, "origin"), "origin.") if "origin" in data else None
     status = build(StatusConfig, _table(data, "status"), "status.")
+    own_state = build(OwnStateCheckConfig, _table(data, "own_state"), "own_state.")
 
     # cross-field rules
     for i, wp in enumerate(route.waypoints):
@@ -214,7 +218,7 @@ def daemon_config_from_dict(data: dict[str, Any], path: Path | None = None) -> D
         pipeline_mode=_str(data, "pipeline_mode", "tvo", PIPELINE_MODES),
         mavlink=mavlink, output=output, ais_sources=sources, ais=ais, route=route, takeover=takeover,
         failsafe=failsafe, autopilot_failsafe=autopilot_failsafe, operator=operator, announce=announce, start=start,
-        origin=origin, status=status,
+        origin=origin, status=status, own_state=own_state,
     )
 
 

@@ -22,6 +22,7 @@ from companion.core.tracker import Tracker
 from companion.core.types import US, OwnState, TargetReport, TargetSet
 from companion.links.ais import AISVesselReceiver
 from companion.links.mavlink import MavlinkError, MavlinkLink
+from companion.own_state_check import OwnStateCheck
 
 log = logging.getLogger("companion.daemon")
 
@@ -118,10 +119,51 @@ class AutopilotWatch:
         return health, self.modes.last, self.modes.pending, active
 
 
-def gather_inputs(link: MavlinkLink, ais_link, cfg, t_us: int, watch: AutopilotWatch | None = None) -> TickInputs:
-    """Everything waiting on the links at ``t_us`` as one record (``cfg``: the `DaemonConfig`)."""
+class OwnStateGate:
+    """`OwnStateCheck` on the link's own state: a rejected sample is not used, counted, and logged once per reason
+    per ``own_state.log_interval_s`` of daemon time. An origin taken from an implausible first fix is dropped."""
+
+    def __init__(self, cfg, boat):
+        lim = boat.limits
+        self.check = OwnStateCheck(lim.top_speed_mps, lim.max_yaw_rate_rps, cfg.own_state)
+        self.log_interval_us = round(cfg.own_state.log_interval_s * US)
+        self._logged: dict[str, int] = {}
+        self.configured_origin = cfg.mavlink.origin is not None
+
+    def __call__(self, link: MavlinkLink, own: OwnState | None, t_us: int) -> tuple[OwnState | None, str]:
+        o = link.origin
+        if o is not None and not self.configured_origin and not (-90 <= o[0] <= 90 and -180 <= o[1] <= 180):
+            log.warning("origin %.7f, %.7f from the first fix is not a position: dropped", o[0], o[1])
+            link.origin = None  # taken again from the next plausible fix
+            if getattr(link, "ais", None) is not None:
+                link.ais.origin = None
+            return None, "origin from an implausible fix"
+        if own is None:
+            return None, ""
+        raw = getattr(link, "last", {}).get("GLOBAL_POSITION_INT")
+        lat = lon = None
+        if raw is not None and raw[0] == own.pos_t_us:
+            lat, lon = raw[1].lat / 1e7, raw[1].lon / 1e7
+        verdict = self.check.check(own, lat, lon)
+        if verdict is None:
+            return own, ""
+        key, text = verdict
+        last = self._logged.get(key)
+        if last is None or t_us - last >= self.log_interval_us:
+            self._logged[key] = t_us
+            log.warning("own state rejected (%s, %d so far): %s", key, self.check.rejected[key], text)
+        return None, text
+
+
+def gather_inputs(link: MavlinkLink, ais_link, cfg, t_us: int, watch: AutopilotWatch | None = None,
+                  gate: OwnStateGate | None = None) -> TickInputs:
+    """Everything waiting on the links at ``t_us`` as one record (``cfg``: the `DaemonConfig`). With ``gate``,
+    ``own`` is None for a rejected sample and ``position_t_us`` is the last accepted position's receive time."""
     link.poll(0.0)  # everything waiting, without blocking
     own = link.own_state(t_us)
+    rejected = ""
+    if gate is not None:
+        own, rejected = gate(link, own, t_us)
     reports: list[TargetReport] = link.target_reports()
     if not cfg.ais_sources.ais_vessel:
         reports = []
@@ -138,13 +180,15 @@ def gather_inputs(link: MavlinkLink, ais_link, cfg, t_us: int, watch: AutopilotW
             rc = int(getattr(got[1], f"chan{ch}_raw"))
     mc = link.last.get("MISSION_CURRENT")
     pos_t = own.pos_t_us if own is not None else None
+    if gate is not None:
+        pos_t = gate.check.accepted_pos_t_us
     health, change, pending, active = watch.update(link, t_us) if watch is not None else \
         (Health(True, "", "none"), None, False, frozenset())
     status = AutopilotStatus(
         heartbeat_t_us=hb.t_us if hb else None, mode=hb.mode if hb else None, armed=bool(hb and hb.armed),
         position_t_us=pos_t, gps_fix=link.gps.fix_type if link.gps else None, rc_pwm=rc,
         mission_current=int(mc[1].seq) if mc else None, health=health, mode_change=change, mode_pending=pending,
-        failsafe_active=active)
+        failsafe_active=active, own_rejected=rejected)
     return TickInputs(t_us, own, tuple(reports), status)
 
 
@@ -245,15 +289,22 @@ def finite(own: OwnState) -> bool:
     return all(math.isfinite(v) for v in (own.x, own.y, own.vn, own.ve, own.psi))
 
 
-def wait_position(link: MavlinkLink, now_us: Callable[[], int], timeout_s: float) -> OwnState:
-    """Start-up: poll until the link has a position with a heading (MavlinkError after ``timeout_s`` wall)."""
+def wait_position(link: MavlinkLink, now_us: Callable[[], int], timeout_s: float,
+                  gate: OwnStateGate | None = None) -> OwnState:
+    """Start-up: poll until the link has a position with a heading (MavlinkError after ``timeout_s`` wall);
+    with ``gate``, one that passes the own-state check."""
     deadline = time.monotonic() + timeout_s
+    why = ""
     while True:
-        own = link.own_state(now_us())
+        t = now_us()
+        own = link.own_state(t)
+        if gate is not None:
+            own, why = gate(link, own, t)
         if own is not None and math.isfinite(own.psi):
             return own
         if time.monotonic() > deadline:
-            raise MavlinkError("no position (GLOBAL_POSITION_INT + ATTITUDE) from the autopilot")
+            raise MavlinkError("no position (GLOBAL_POSITION_INT + ATTITUDE) from the autopilot"
+                               + (f": {why}" if why else ""))
         link.poll(0.05)
 
 

@@ -102,8 +102,8 @@ class FailsafeMachine:
         if i.position_t_us is not None:
             age = (t - i.position_t_us) / US
             if age > self.fs.position_timeout_s:
-                why = f"no valid position for {age:.1f} s (> {self.fs.position_timeout_s:g} s)"
-                return "position", why + (f": {i.own_rejected}" if i.own_rejected else ""), True
+                why = f"no position for {age:.1f} s (> {self.fs.position_timeout_s:g} s)"
+                return "position", why + (f"; rejected: {i.own_rejected}" if i.own_rejected else ""), True
             if self.autopilot_fs is not None:
                 return None  # the autopilot has the boat; its failsafe's own logic waits for health
             if self.fs.require_gps_fix:

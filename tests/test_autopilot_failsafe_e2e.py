@@ -17,6 +17,7 @@ from pathlib import Path
 import pytest
 
 from companion.core.geometry import ned_to_geodetic
+from tests.mavlink_relay import MavlinkRelay
 from tests.test_daemon_e2e import ORIGIN, Proc, Vehicle, _pipeline_works, free_udp_port
 
 os.environ.setdefault("MAVLINK20", "1")
@@ -27,10 +28,14 @@ pytestmark = pytest.mark.skipif(_pipeline_works() is not None, reason="core.pipe
 
 
 def start(tmp_path: Path, vehicle_args: list[str], *, mode: str = "guided_velocity", extra: str = "",
-          gcs: bool = False) -> tuple[Vehicle, Proc, int | None]:
+          gcs: bool = False, relay: bool = False) -> tuple[Vehicle, Proc, int | None]:
+    """The daemon, then the vehicle (``vehicle.relay``: a fault-injecting `MavlinkRelay` between them, or None);
+    ``gcs``: a second vehicle endpoint for a ground station (its port returned)."""
     mport = free_udp_port()
     gport = free_udp_port() if gcs else None
-    outs = ["--out", f"udpout:127.0.0.1:{mport}"] + (["--out", f"udpin:127.0.0.1:{gport}"] if gcs else [])
+    rel = MavlinkRelay(mport) if relay else None
+    vport = rel.vehicle_port if rel is not None else mport
+    outs = ["--out", f"udpout:127.0.0.1:{vport}"] + (["--out", f"udpin:127.0.0.1:{gport}"] if gcs else [])
     lat, lon = ned_to_geodetic(600.0, 0.0, ORIGIN)
     cfg = tmp_path / "daemon.toml"
     cfg.write_text(f"""
@@ -65,6 +70,7 @@ interval_s = 1.0
     vehicle = Vehicle([sys.executable, "-m", "sitl.cli", "vehicle", "--boat", "otter", "--lat", str(ORIGIN[0]),
                        "--lon", str(ORIGIN[1]), *outs, "--speedup", str(K), "--print-state", "0.25",
                        *vehicle_args], tmp_path)
+    vehicle.relay = rel
     return vehicle, daemon, gport
 
 

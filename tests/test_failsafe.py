@@ -83,7 +83,7 @@ def test_position_loss():
     m = machine()
     m.update(ok(0.0))
     out = m.update(ok(2.5, pos=0.0))
-    assert out.state == State.FAILSAFE and "no valid position for 2.5 s" in out.reason
+    assert out.state == State.FAILSAFE and "no position for 2.5 s" in out.reason
     assert out.neutral and out.actions == (Action("set_mode", "HOLD"),)
 
 
