@@ -69,6 +69,7 @@ from companion.daemon_status import (
     LoopStats,
     RateLimiter,
     encounter_text,
+    input_rejections,
     status_line,
 )
 from companion.failsafe import ENGAGED, FailsafeMachine, Inputs, RiskSummary, assess_risk
@@ -307,7 +308,13 @@ class Daemon:
                   next_mission_seq=self.next_mission_seq, statustext=self.announce.statustext)
 
     # ------------------------------------------------------------------ status
+    def count_rejections(self) -> dict:
+        """Rejected inputs per kind and reason, now (kept in ``stats.rejected``)."""
+        self.stats.rejected = input_rejections(self.link, self.ais_link, self.own_gate.check)
+        return self.stats.rejected
+
     def status_line(self, t: int) -> str:
+        self.count_rejections()
         return status_line(t, self.stats, self.fsm.state, self.fsm.reason, self.link, len(self.tracker),
                            self.decision_diag)
 
@@ -343,6 +350,7 @@ class Daemon:
                 continue
             if now - next_t >= self.dt_us:  # started a whole period late: overrun, restart the schedule
                 self.stats.overruns += 1
+                self.stats.missed_ticks += (now - next_t) // self.dt_us
                 if self.stats.overruns in (1, 10, 100) or self.stats.overruns % 1000 == 0:
                     log.warning("loop overrun #%d: tick %.1f ms late", self.stats.overruns, (now - next_t) / 1000)
                 next_t = now
@@ -360,7 +368,10 @@ class Daemon:
                 if consecutive_errors >= 100:
                     raise
             self._run_t1_us = self.now_us()
-            self.stats.max_tick_us = max(self.stats.max_tick_us, self._run_t1_us - now)
+            took = self._run_t1_us - now
+            self.stats.max_tick_us = max(self.stats.max_tick_us, took)
+            if took > 2 * self.dt_us:
+                self.stats.stall_ticks += 1
 
     def shutdown(self, failure: bool = False) -> None:
         """Neutral per mode (DESIGN §8): orderly exit releases / stops; a failure stops (1500 µs / zero / HOLD)."""
@@ -380,10 +391,13 @@ class Daemon:
             if link is not None:
                 link.close()
         reason = self.exit_reason or ("failure" if failure else "done")
+        self.count_rejections()
         self.out(self.stats.exit_line(reason, self.stats_dict()["loop_hz"]))
 
     def stats_dict(self) -> dict:
-        """The loop's numbers (daemon time; latency in ms) for ``--stats FILE`` and tools/measure_daemon.py."""
+        """The loop's numbers (daemon time; latency in ms) for ``--stats FILE`` and tools/measure_daemon.py, with
+        the rejected inputs per kind and reason and the stalls (ticks over two periods, periods missed)."""
+        self.count_rejections()
         return self.stats.to_dict(self._run_t0_us, self._run_t1_us, self.dt_us, self.time_scale)
 
 # --------------------------------------------------------------------------- CLI

@@ -43,6 +43,9 @@ class LoopStats:
     setpoints: int = 0
     neutrals: int = 0
     max_tick_us: int = 0
+    stall_ticks: int = 0  # ticks that took longer than two periods
+    missed_ticks: int = 0  # periods skipped when the loop restarted its schedule after an overrun
+    rejected: dict = field(default_factory=dict)  # input kind -> reason -> count (set by the daemon)
     lat_n: int = 0
     lat_sum_us: int = 0
     lat_max_us: int = 0
@@ -104,7 +107,9 @@ class LoopStats:
         return {"ticks": s.ticks, "run_s": span, "loop_hz": s.ticks / span if span > 0 else float("nan"),
                 "nominal_hz": US / dt_us, "overruns": s.overruns, "late_inputs": s.late_inputs,
                 "errors": s.errors, "setpoints": s.setpoints, "neutrals": s.neutrals,
-                "max_tick_ms": s.max_tick_us / 1000.0, "latency_n": s.lat_n, "latency_mean_ms": s.lat_mean_ms,
+                "max_tick_ms": s.max_tick_us / 1000.0, "stall_ticks": s.stall_ticks,
+                "missed_ticks": s.missed_ticks, "rejected": {k: dict(v) for k, v in s.rejected.items()},
+                "latency_n": s.lat_n, "latency_mean_ms": s.lat_mean_ms,
                 "latency_median_ms": s.lat_median_ms, "latency_p99_ms": s.lat_p99_ms,
                 "latency_max_ms": s.lat_max_us / 1000.0, "setpoint_latency_n": len(s.sp_lat_samples),
                 "setpoint_latency_median_ms": s.sp_lat_percentile_ms(50.0),
@@ -115,8 +120,47 @@ class LoopStats:
         return (f"companion: exit ({reason}); ticks {s.ticks}, "
                 f"loop {loop_hz:.1f} Hz, overruns {s.overruns}, late inputs {s.late_inputs}, errors "
                 f"{s.errors}, setpoints {s.setpoints}, neutral {s.neutrals}, max tick {s.max_tick_us / 1000:.1f} ms, "
+                f"stalls {s.stall_ticks} (> 2 periods), missed ticks {s.missed_ticks}, "
                 f"latency mean {s.lat_mean_ms:.1f} ms median {s.lat_median_ms:.1f} ms p99 {s.lat_p99_ms:.1f} ms "
-                f"max {s.lat_max_us / 1000:.1f} ms ({s.lat_n} samples)")
+                f"max {s.lat_max_us / 1000:.1f} ms ({s.lat_n} samples); rejected {rejections_text(s.rejected, True)}")
+
+
+# informational counts some sources keep beside their rejections
+_NOT_REJECTIONS = frozenset({"datagrams", "lines", "bytes", "messages", "accepted", "received"})
+
+
+def _counts(*objs_attrs) -> dict[str, int]:
+    out: dict[str, int] = {}
+    for obj, attr in objs_attrs:
+        got = getattr(obj, attr, None) if obj is not None else None
+        if not isinstance(got, dict):
+            continue
+        for k, v in got.items():
+            if isinstance(v, int) and v and str(k) not in _NOT_REJECTIONS:
+                out[str(k)] = out.get(str(k), 0) + int(v)
+    return out
+
+
+def input_rejections(link, ais_link, own_check) -> dict[str, dict[str, int]]:
+    """Rejected inputs per kind and reason: ``mavlink`` (the link's ``rejected``), ``ais_vessel`` (the AIS_VESSEL
+    receiver's), ``nmea`` (the AIS link's ``rejected``, else its decoder's and its source's error counts) and
+    ``own_state`` (`companion.own_state_check`). Counters a link does not have count as empty."""
+    nmea = _counts((ais_link, "rejected"))
+    if not nmea and ais_link is not None:
+        nmea = _counts((getattr(ais_link, "decoder", None), "rejected"), (getattr(ais_link, "source", None), "stats"))
+    return {"mavlink": _counts((link, "rejected")),
+            "nmea": nmea,
+            "ais_vessel": _counts((getattr(link, "ais", None), "rejected")),
+            "own_state": _counts((own_check, "rejected"))}
+
+
+def rejections_text(rej: dict[str, dict[str, int]], full: bool = False) -> str:
+    """``mavlink:3,nmea:5`` (totals per kind), or with ``full`` every reason: ``mavlink bad_data 3; ...``."""
+    if full:
+        parts = [f"{kind} " + ", ".join(f"{r} {n}" for r, n in sorted(c.items())) for kind, c in rej.items() if c]
+        return "; ".join(parts) or "none"
+    parts = [f"{kind}:{sum(c.values())}" for kind, c in rej.items() if c]
+    return ",".join(parts) or "0"
 
 
 def nearest(d: Diagnostics | None) -> tuple[float, float, float]:
@@ -140,6 +184,7 @@ def status_line(t: int, stats: LoopStats, state: State, reason: str, link: Mavli
             f"armed={'yes' if link and link.armed else 'no'} tgts={n_targets} cpa={cpa_s} "
             f"mu={mu:.2f} loop={s.rate_hz:.1f}Hz overruns={s.overruns} late={s.late_inputs} "
             f"lat={s.lat_mean_ms:.1f}/{s.lat_max_us / 1000:.1f}ms sp={s.setpoints} neutral={s.neutrals} "
+            f"maxtick={s.max_tick_us / 1000:.0f}ms stalls={s.stall_ticks} rej={rejections_text(s.rejected)} "
             f"reason={reason!r}")
 
 

@@ -28,7 +28,7 @@ pytestmark = pytest.mark.skipif(_pipeline_works() is not None, reason="core.pipe
 
 
 def start(tmp_path: Path, vehicle_args: list[str], *, mode: str = "guided_velocity", extra: str = "",
-          gcs: bool = False, relay: bool = False) -> tuple[Vehicle, Proc, int | None]:
+          gcs: bool = False, relay: bool = False, daemon_args: tuple[str, ...] = ()) -> tuple[Vehicle, Proc, int | None]:
     """The daemon, then the vehicle (``vehicle.relay``: a fault-injecting `MavlinkRelay` between them, or None);
     ``gcs``: a second vehicle endpoint for a ground station (its port returned)."""
     mport = free_udp_port()
@@ -60,8 +60,8 @@ health_timeout_s = 120.0
 interval_s = 1.0
 {extra}
 """)
-    daemon = Proc([sys.executable, "-m", "companion.cli", "run", "--config", str(cfg), "--time-scale", str(K)],
-                  tmp_path)
+    daemon = Proc([sys.executable, "-m", "companion.cli", "run", "--config", str(cfg), "--time-scale", str(K),
+                   *daemon_args], tmp_path)
     # the vehicle starts once the daemon listens (its avoidance kernels can take tens of seconds to load on a
     # busy machine), so that the vehicle's clock, and its EKF schedule, start with the daemon connected
     if daemon.wait_for(lambda line: "companion: connecting" in line, 180.0) is None:

@@ -4,10 +4,14 @@
 action "none" so that the autopilot stays in GUIDED and the daemon resumes by itself). A NaN yaw and then a
 position at lat 91° / lon 181° arrive for 4 s (vehicle time) each: each is rejected, counted and logged, and after
 the 2 s position timeout the daemon goes to its failsafe and sends neutral; valid telemetry again -> commanding.
+The rejections show per kind and reason in the status line, the exit line and ``--stats``; then the daemon is
+stopped (SIGSTOP) for 1 s of wall time: the stall shows as missed ticks, not as one overrun.
 """
 
 from __future__ import annotations
 
+import json
+import signal
 import time
 
 from tests.test_autopilot_failsafe_e2e import K, start, wait_line
@@ -24,7 +28,9 @@ def wait_after(daemon, n0: int, pred, timeout: float) -> str | None:
 
 
 def test_nan_yaw_and_lat_91_are_rejected_counted_and_lead_to_the_failsafe(tmp_path):
-    vehicle, daemon, _ = start(tmp_path, [], relay=True, extra='[failsafe]\naction = "none"\n')
+    stats = tmp_path / "stats.json"
+    vehicle, daemon, _ = start(tmp_path, [], relay=True, extra='[failsafe]\naction = "none"\n',
+                               daemon_args=("--stats", str(stats)))
     relay = vehicle.relay
     try:
         wait_line(daemon, "-> active:", 60.0)
@@ -45,6 +51,22 @@ def test_nan_yaw_and_lat_91_are_rejected_counted_and_lead_to_the_failsafe(tmp_pa
             assert wait_after(daemon, n1, lambda x: "failsafe -> active" in x, 20.0) is not None, \
                 daemon.text()[-3000:]
         assert relay.rewritten > 0
+        status = [x for _t, _s, x in daemon.snapshot() if x.startswith("companion t=")][-1]
+        assert "rej=own_state:" in status, status
+        daemon.p.send_signal(signal.SIGSTOP)
+        time.sleep(1.0)
+        daemon.p.send_signal(signal.SIGCONT)
+        time.sleep(1.0)
+        assert daemon.stop() == 0, daemon.text()[-3000:]
+        exit_line = next(x for _t, _s, x in daemon.snapshot() if "companion: exit" in x)
+        assert "rejected own_state" in exit_line and "heading_not_finite" in exit_line, exit_line
+        st = json.loads(stats.read_text())
+        own = st["rejected"]["own_state"]
+        assert own["heading_not_finite"] >= 1 and own["lat_lon_range"] >= 1, st["rejected"]
+        # 1 s wall at time scale K = 4 s of daemon time = ~400 periods of 10 ms missed, in one or two overruns
+        assert st["missed_ticks"] >= 200, st
+        assert st["max_tick_ms"] > 0 and "stall_ticks" in st
+        print(exit_line)
     finally:
         relay.fault = None
         daemon.stop()
