@@ -229,13 +229,19 @@ def make_link(cfg, clock: Callable[[], int]) -> MavlinkLink:
 HEALTH_RATES_HZ = {"EKF_STATUS_REPORT": 2.0, "SYS_STATUS": 1.0, "HOME_POSITION": 0.2, "GPS_GLOBAL_ORIGIN": 0.2}
 
 
+REPORT_WAIT_S = 3.0  # s: how long the first EKF_STATUS_REPORT / SYS_STATUS / HOME_POSITION may take
+
+
 def wait_healthy(link: MavlinkLink, watch: AutopilotWatch, clock: Callable[[], int], timeout_s: float) -> Health:
     """Poll until the estimator is healthy or ``timeout_s`` (wall) passed; logs what is missing every 5 s."""
-    deadline = time.monotonic() + timeout_s
+    t0 = time.monotonic()
+    deadline = t0 + timeout_s
     next_log = 0.0
     while True:
         health = watch.observe(link, clock())
-        if health.ok or time.monotonic() >= deadline:
+        # "no reports" is healthy only once they had time to come (rates were just requested)
+        if (health.ok and (health.source != "none" or time.monotonic() - t0 >= REPORT_WAIT_S)) \
+                or time.monotonic() >= deadline:
             return health
         if time.monotonic() >= next_log:
             next_log = time.monotonic() + 5.0

@@ -12,11 +12,17 @@ operator switch PWM, a risk summary). It returns what the daemon must do this ti
 States (``State``), in priority order of what decides them:
 
 1. DISABLED — operator switch off (or configured but never seen): no commands at all, not even neutral.
-2. FAILSAFE — no autopilot HEARTBEAT for ``heartbeat_timeout_s``, no position for ``position_timeout_s``
-   (both: neutral + the configured ``action``, e.g. request HOLD) or no GPS fix (neutral only; resumes by
-   itself when the fix is back). Neutral and the action are sent only when the daemon was driving the
-   boat ("engaged"); in STANDBY the autopilot is on its own mission and is left alone.
-3. Mode logic:
+2. FAILSAFE — no autopilot HEARTBEAT for ``heartbeat_timeout_s``, no (valid) position for ``position_timeout_s``
+   (both: neutral + the configured ``action``, e.g. request HOLD), no GPS fix or, while engaged, an unhealthy
+   autopilot estimator (both: neutral only; resumes by itself when fix / health are back). Neutral and the
+   action are sent only when the daemon was driving the boat ("engaged"); in STANDBY the autopilot is on its
+   own mission and is left alone.
+3. AUTOPILOT_FAILSAFE — an autopilot failsafe (``Inputs.mode_change`` of kind "failsafe",
+   `companion.autopilot_health.ModeWatch`) took the boat from us: overrides released, no neutral (the autopilot
+   has the boat); the reaction of ``[failsafe.autopilot]`` for its cause: ``stand_down`` (latched like a pilot),
+   ``reengage`` (request the output's mode again once the cause cleared, the estimator is healthy and the
+   autopilot armed), ``reengage_on_risk`` (on_risk: take over again, from HOLD, on risk).
+4. Mode logic (engaging needs a healthy estimator, ``require_healthy_estimator``):
    - ``takeover = "always"``: ACTIVE while the autopilot is armed and in the output's mode (MANUAL for
      rc_override, GUIDED otherwise); WAITING before that.
    - ``takeover = "on_risk"``: STANDBY while the autopilot runs its mission in AUTO; on risk
@@ -24,8 +30,10 @@ States (``State``), in priority order of what decides them:
      (request the output's mode) -> ACTIVE; once clear (every μ_comp < ``mu_clear`` or TCPA ≤ 0, no
      give-way encounter open) for ``clear_s``: HANDING_BACK (MISSION_SET_CURRENT + AUTO) -> STANDBY.
    - The autopilot leaving the mode the daemon commands (ACTIVE, or a mode other than AUTO/ours while
-     taking over or handing back) is a pilot takeover: PILOT, latched. It is cleared by the operator
-     switch going off and on, by the autopilot going back to AUTO (on_risk), or, with
+     taking over or handing back) stops commanding at once (PILOT "classifying", overrides released) until
+     the change is classified: an autopilot failsafe (3.) or a pilot takeover (RC mode switch or a mode
+     command): PILOT, latched. A change never classified within ``settle_s`` + 1 s counts as a pilot. PILOT is
+     cleared by the operator switch going off and on, by the autopilot going back to AUTO (on_risk), or, with
      ``resume_on_mode``, by the autopilot going back to the output's mode (always).
 """
 
