@@ -79,12 +79,17 @@ class AutopilotWatch:
     def observe(self, link: MavlinkLink, t_us: int) -> Health:
         """Read what is new on ``link``; the estimator health now (see `estimator_health`)."""
         last = getattr(link, "last", {})
-        for t, _sev, text in list(getattr(link, "statustexts", ())):
-            if t > self._text_t:
-                hit = self.modes.text(t, text)
-                if hit is not None:
-                    log.warning("autopilot: %r (failsafe %s %s)", text, hit[0], "on" if hit[1] else "cleared")
-        self._text_t = max([self._text_t] + [t for t, _s, _x in getattr(link, "statustexts", ())])
+        new = []
+        for item in reversed(getattr(link, "statustexts", ())):  # newest first, down to the last one read
+            if item[0] <= self._text_t:
+                break
+            new.append(item)
+        if new:
+            self._text_t = new[0][0]
+        for t, _sev, text in reversed(new):
+            hit = self.modes.text(t, text)
+            if hit is not None:
+                log.warning("autopilot: %r (failsafe %s %s)", text, hit[0], "on" if hit[1] else "cleared")
         rc = last.get("RC_CHANNELS")
         if rc is not None and rc[0] != self._rc_t:
             self._rc_t = rc[0]
@@ -141,11 +146,15 @@ class OwnStateGate:
         if own is None:
             return None, ""
         raw = getattr(link, "last", {}).get("GLOBAL_POSITION_INT")
-        lat = lon = None
+        lat = lon = boot_ms = None
         if raw is not None and raw[0] == own.pos_t_us:
-            lat, lon = raw[1].lat / 1e7, raw[1].lon / 1e7
-        verdict = self.check.check(own, lat, lon)
+            lat, lon, boot_ms = raw[1].lat / 1e7, raw[1].lon / 1e7, int(raw[1].time_boot_ms)
+        n = self.check.reanchored
+        verdict = self.check.check(own, lat, lon, boot_ms)
         if verdict is None:
+            if self.check.reanchored != n:
+                log.warning("own state: a position jump persisted over %d consistent samples: taken as the new "
+                            "position (estimator reset)", self.check.cfg.reanchor_samples)
             return own, ""
         key, text = verdict
         last = self._logged.get(key)

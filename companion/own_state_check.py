@@ -7,6 +7,8 @@ GLOBAL_POSITION_INT latitude / longitude it came from. It is rejected (reason ke
 - ``no_location``: lat = lon = 0 exactly — what ArduPilot sends while its EKF has no origin;
 - ``not_finite``: position or velocity not finite; ``heading_not_finite``: heading (or yaw rate) not finite;
 - ``attitude_stale``: the ATTITUDE it pairs with is older than ``attitude_stale_s`` against the position;
+- ``frozen``: a new GLOBAL_POSITION_INT whose ``time_boot_ms`` has not advanced since the last accepted one
+  (the autopilot repeating a stale sample);
 - ``speed``: the reported speed is beyond what the boat can do (``speed_factor`` × top speed + ``speed_margin_mps``);
 - ``jump``: the position moved further than that speed allows since the last accepted sample (plus
   ``jump_slack_m`` for GNSS noise); ``heading_jump``: the heading turned faster than ``yaw_rate_factor`` ×
@@ -51,7 +53,9 @@ class OwnStateCheck:
     cfg: OwnStateCheckConfig = field(default_factory=OwnStateCheckConfig)
     rejected: Counter = field(default_factory=Counter)
     accepted_pos_t_us: int | None = None
+    reanchored: int = 0  # times a persisting jump became the new reference
     _last: OwnState | None = None  # the last accepted sample
+    _last_ms: int | None = None  # its GLOBAL_POSITION_INT time_boot_ms
     _candidates: list = field(default_factory=list)  # consecutive rejected jumps that agree with one another
     _seen: tuple[int | None, int | None] | None = None
     _verdict: tuple[str, str] | None = None
@@ -60,14 +64,24 @@ class OwnStateCheck:
     def max_speed_mps(self) -> float:
         return self.cfg.speed_factor * self.top_speed_mps + self.cfg.speed_margin_mps
 
-    def check(self, own: OwnState, lat_deg: float | None = None, lon_deg: float | None = None) -> tuple[str, str] | None:
+    def check(self, own: OwnState, lat_deg: float | None = None, lon_deg: float | None = None,
+              sample_ms: int | None = None) -> tuple[str, str] | None:
+        """``sample_ms``: the position's GLOBAL_POSITION_INT ``time_boot_ms`` (None: not known)."""
         key = (own.pos_t_us, own.att_t_us)
         if key == self._seen:
             return self._verdict  # the same samples as last time: the same verdict, counted once
+        new_pos = self._last is None or own.pos_t_us != self._last.pos_t_us
         self._seen = key
-        self._verdict = v = self._check(own, lat_deg, lon_deg)
+        if new_pos and sample_ms is not None and self._last_ms is not None and sample_ms == self._last_ms:
+            v = ("frozen", f"position sample repeated (time_boot_ms {sample_ms} again)")
+        else:
+            v = self._check(own, lat_deg, lon_deg)
+        self._verdict = v
         if v is None:
+            if len(self._candidates) >= self.cfg.reanchor_samples:
+                self.reanchored += 1
             self._last, self._candidates = own, []
+            self._last_ms = sample_ms if sample_ms is not None else self._last_ms
             self.accepted_pos_t_us = own.pos_t_us
         else:
             self.rejected[v[0]] += 1

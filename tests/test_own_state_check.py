@@ -67,3 +67,19 @@ def test_heading_jump():
     got = c.check(own(0.1, psi=math.radians(120)))
     assert got[0] == "heading_jump"
     assert c.check(own(0.2, psi=math.radians(5))) is None
+
+
+def test_frozen_sample_repeated():
+    c = check()
+    assert c.check(own(0.0), 59.9, 10.7, sample_ms=1000) is None
+    got = c.check(own(0.1, x=0.2), 59.9, 10.7, sample_ms=1000)  # received again, not advanced on the autopilot
+    assert got[0] == "frozen"
+    assert c.check(own(0.2, x=0.4), 59.9, 10.7, sample_ms=1200) is None
+
+
+def test_reanchor_is_counted():
+    c = check()
+    c.check(own(0.0))
+    for k in range(3):
+        c.check(own(0.1 * (k + 1), x=800.0 + 0.2 * k))
+    assert c.reanchored == 1
