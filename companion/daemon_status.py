@@ -236,11 +236,12 @@ class Announcer:
             log.debug("statustext: %s", exc)
 
     def transition(self, tr) -> None:
-        level = logging.WARNING if tr.new in (State.FAILSAFE, State.PILOT, State.DISABLED) else logging.INFO
+        warn = (State.FAILSAFE, State.PILOT, State.DISABLED, State.AUTOPILOT_FAILSAFE)
+        level = logging.WARNING if tr.new in warn else logging.INFO
         log.log(level, "%s", tr)
         sev = 4 if level == logging.WARNING else 6
         self.statustext(f"companion {tr.new}: {tr.reason}", f"state:{tr.new}", tr.t_us, sev,
-                        force=tr.new in (State.PILOT, State.DISABLED, State.FAILSAFE, State.TAKING_OVER))
+                        force=tr.new in (*warn, State.TAKING_OVER))
 
     def decision(self, t: int, diag: Diagnostics, state: State, always: bool) -> None:
         """Encounters opening: log them, and announce them when the daemon drives the boat (engaged, or
