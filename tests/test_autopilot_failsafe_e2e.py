@@ -18,13 +18,13 @@ import pytest
 
 from companion.core.geometry import ned_to_geodetic
 from tests.mavlink_relay import MavlinkRelay
-from tests.test_daemon_e2e import ORIGIN, Proc, Vehicle, _pipeline_works, free_udp_port
+from tests.test_daemon_e2e import ORIGIN, Proc, Vehicle, free_udp_port
 
 os.environ.setdefault("MAVLINK20", "1")
 from pymavlink import mavutil  # noqa: E402
 
 K = 4.0
-pytestmark = pytest.mark.skipif(_pipeline_works() is not None, reason="core.pipeline not working")
+pytestmark = pytest.mark.interop  # real processes over loopback sockets
 
 
 def start(tmp_path: Path, vehicle_args: list[str], *, mode: str = "guided_velocity", extra: str = "",

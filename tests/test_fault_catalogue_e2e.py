@@ -8,9 +8,13 @@ from __future__ import annotations
 
 import time
 
+import pytest
+
 from tests.test_autopilot_failsafe_e2e import K, start, wait_line
 from tests.test_daemon_e2e import Proc
 from tests.test_own_state_e2e import wait_after
+
+pytestmark = pytest.mark.interop  # real processes over loopback sockets
 
 
 def test_frozen_telemetry_gps_fix_lost_gps_jump_and_daemon_restart(tmp_path):

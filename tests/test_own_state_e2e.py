@@ -14,7 +14,11 @@ import json
 import signal
 import time
 
+import pytest
+
 from tests.test_autopilot_failsafe_e2e import K, start, wait_line
+
+pytestmark = pytest.mark.interop  # real processes over loopback sockets
 
 
 def wait_after(daemon, n0: int, pred, timeout: float) -> str | None:
