@@ -83,6 +83,7 @@ class FailsafeMachine:
         self._seen_change_us: int | None = None  # the latest ModeChange consumed
         self._reengage_after_us: int | None = None
         self._pilot_change: ModeChange | None = None
+        self._pilot_noted = False  # a pilot change consumed this tick
         self._takeover_from: str | None = None  # the mode a takeover starts from (AUTO, or HOLD after a failsafe)
         self._clear_since_us: int | None = None
         self._pending_since_us: int | None = None  # TAKING_OVER / HANDING_BACK request time
@@ -186,7 +187,8 @@ class FailsafeMachine:
             if got is not None:
                 return got
         # 5. the mode left ours and is being classified
-        if self.state == State.PILOT and self.cause == "leaving" and self.pilot_latched:
+        noted, self._pilot_noted = self._pilot_noted, False
+        if self.pilot_latched and (noted or (self.state == State.PILOT and self.cause == "leaving")):
             return self._pilot(i, self._pilot_change)  # classified as a pilot: say how
         if self._leaving_us is not None:
             if i.mode == self.required_mode:  # left and back before it was classified: a pilot all the same
@@ -213,7 +215,7 @@ class FailsafeMachine:
             return
         self._seen_change_us = mc.t_us
         ours = self.engaged or self.state in ENGAGED or self._leaving_us is not None \
-            or (self.state == State.FAILSAFE and self.engaged)
+            or self.state == State.AUTOPILOT_FAILSAFE or self.autopilot_fs is not None
         if not ours or mc.kind == "ours" or mc.old == mc.new:
             return
         if self._leaving_us is not None and mc.t_us < self._leaving_us:
@@ -224,9 +226,10 @@ class FailsafeMachine:
             self._reengage_after_us = None
             self._clear_since_us = self._pending_since_us = None
         else:
-            self.autopilot_fs = None
+            self.autopilot_fs = None  # a pilot during an autopilot failsafe: no re-engaging against them
             self.pilot_latched = True
             self._pilot_change = mc
+            self._pilot_noted = True
 
     def _left(self, i: Inputs) -> tuple[State, str, str]:
         """The autopilot left the mode we command: a failsafe or a pilot, once classified."""

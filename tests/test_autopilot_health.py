@@ -194,3 +194,16 @@ def test_on_risk_reengage_on_risk_takes_over_from_hold():
     assert out.state == State.TAKING_OVER and out.actions == (Action("set_mode", "GUIDED"),)
     assert m.update(inp(4.2, "HOLD", OK, mc, risk=risk)).state == State.TAKING_OVER  # from HOLD: not a pilot
     assert m.update(inp(4.5, "GUIDED", OK, mc, risk=risk)).state == State.ACTIVE
+
+
+def test_a_pilot_during_an_autopilot_failsafe_cancels_the_reengage():
+    m = machine()
+    m.update(inp(0.0))
+    fs = ModeChange(int(1.0 * S), "GUIDED", "HOLD", "failsafe", "ekf", "'EKF failsafe!'")
+    assert m.update(inp(1.0, "HOLD", BAD, fs, frozenset({"ekf"}))).state == State.AUTOPILOT_FAILSAFE
+    rc = ModeChange(int(2.0 * S), "HOLD", "MANUAL", "pilot", "rc", "RC5 1500 -> 1100 us")
+    out = m.update(inp(2.0, "MANUAL", OK, rc))
+    assert out.state == State.PILOT and "RC mode switch" in out.reason
+    for t in (3.0, 5.0, 8.0):  # healthy again: still no GUIDED request
+        out = m.update(inp(t, "MANUAL", OK, rc))
+        assert out.state == State.PILOT and out.actions == ()
