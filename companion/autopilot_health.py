@@ -25,6 +25,10 @@ order, first available wins (documented in docs/interfaces.md):
 - ``pilot`` (cause rc | command): the RC mode channel changed within ``evidence_s`` (RC mode switch), else a
   mode command from a ground station or another MAVLink system.
 
+A failsafe text explains one mode change only (a pilot switching modes during the failsafe is a pilot). Without
+a fresh text, a still-active failsafe or an unhealthy EKF report explain a change only into a failsafe mode
+(HOLD, RTL, SMART_RTL, LOITER) and only after ``settle_s`` showed no RC switch.
+
 Rover sends its failsafe text before it switches mode, so a failsafe is classified as soon as the heartbeat
 shows the new mode. A change with no failsafe evidence waits up to ``settle_s`` for an RC_CHANNELS sample
 showing the mode switch (RC_CHANNELS comes at a few Hz) before it is called a command.
@@ -58,6 +62,7 @@ MAV_SYS_STATUS_AHRS = 2097152
 
 CAUSES = ("ekf", "gcs", "radio", "battery", "fence", "other")
 CLEARABLE = frozenset({"ekf", "gcs", "radio", "fence"})  # the autopilot says when these end
+FAILSAFE_MODES = frozenset({"HOLD", "RTL", "SMART_RTL", "LOITER"})  # where Rover's failsafe actions take the boat
 REACTIONS = ("stand_down", "reengage", "reengage_on_risk")
 
 # (pattern, cause, on): the first match wins, so the "cleared" texts come first.
@@ -197,6 +202,7 @@ class ModeWatch:
     _rc_prev: tuple[int, ...] | None = None
     _requests: deque = field(default_factory=lambda: deque(maxlen=16))  # (t_us, mode)
     _pending: _Pending | None = None
+    _used: deque = field(default_factory=lambda: deque(maxlen=64))  # failsafe texts that explained a change
     _fence_t_us: int | None = None
     _healthy_since_us: int | None = None
 
@@ -257,23 +263,25 @@ class ModeWatch:
         for _rt, mode in reversed(self._within(self._requests, t_us)):
             if mode == p.new:
                 return ModeChange(p.t_us, p.old, p.new, "ours", "request", f"requested {mode}")
-        # a failsafe text shortly before, unless that failsafe has cleared since
-        recent = [e for e in self._within(self._events, t_us) if e[1] in self.active or e[1] not in CLEARABLE]
+        # a failsafe text shortly before, unless that failsafe has cleared since or already explained a change
+        recent = [e for e in self._within(self._events, t_us)
+                  if (e[1] in self.active or e[1] not in CLEARABLE) and e not in self._used]
         if recent:
+            self._used.append(recent[-1])
             _t, cause, text = recent[-1]
             return ModeChange(p.t_us, p.old, p.new, "failsafe", cause, repr(text))
-        if self.active:
-            cause = max(self.active, key=self.active.get)
-            return ModeChange(p.t_us, p.old, p.new, "failsafe", cause, f"{cause} failsafe still active")
-        if not health.ok and health.source == "ekf_status_report":
-            return ModeChange(p.t_us, p.old, p.new, "failsafe", "ekf", health.reason)
         rc = self._within(self._rc_changes, t_us)
         if rc:
             _t, ch, a, b = rc[-1]
             return ModeChange(p.t_us, p.old, p.new, "pilot", "rc", f"RC{ch} {a} -> {b} us")
-        if final:
-            return ModeChange(p.t_us, p.old, p.new, "pilot", "command", "")
-        return None
+        if not final:
+            return None  # RC_CHANNELS may still show a switch
+        if self.active and p.new in FAILSAFE_MODES:
+            cause = max(self.active, key=self.active.get)
+            return ModeChange(p.t_us, p.old, p.new, "failsafe", cause, f"{cause} failsafe still active")
+        if not health.ok and health.source == "ekf_status_report" and p.new in FAILSAFE_MODES:
+            return ModeChange(p.t_us, p.old, p.new, "failsafe", "ekf", health.reason)
+        return ModeChange(p.t_us, p.old, p.new, "pilot", "command", "")
 
     def update(self, t_us: int, mode: str | None, health: Health) -> ModeChange | None:
         if health.ok:

@@ -207,3 +207,14 @@ def test_a_pilot_during_an_autopilot_failsafe_cancels_the_reengage():
     for t in (3.0, 5.0, 8.0):  # healthy again: still no GUIDED request
         out = m.update(inp(t, "MANUAL", OK, rc))
         assert out.state == State.PILOT and out.actions == ()
+
+
+def test_a_failsafe_text_explains_one_change_only():
+    w = watch()
+    w.rc(0, (1500,) * 18)
+    w.update(0, "GUIDED", OK)
+    w.text(int(0.2 * S), "EKF failsafe!")
+    assert w.update(int(0.5 * S), "HOLD", BAD).kind == "failsafe"
+    w.rc(int(1.0 * S), (1500,) * 4 + (1100,) + (1500,) * 13)  # the pilot switches to MANUAL, EKF still bad
+    mc = w.update(int(1.2 * S), "MANUAL", BAD)
+    assert (mc.kind, mc.cause) == ("pilot", "rc")
