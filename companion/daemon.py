@@ -48,7 +48,9 @@ from companion.core.types import US, Diagnostics, ThrusterCommand
 from companion.daemon_config import DaemonConfig, load_daemon_config
 from companion.daemon_io import (
     AutopilotStatus,
+    AutopilotWatch,
     LateInputs,
+    OwnStateGate,
     TargetTracking,
     TickInputs,
     bring_up,
@@ -66,6 +68,7 @@ from companion.daemon_status import (
     LoopStats,
     RateLimiter,
     encounter_text,
+    input_rejections,
     status_line,
 )
 from companion.failsafe import ENGAGED, FailsafeMachine, Inputs, RiskSummary, assess_risk
@@ -118,7 +121,10 @@ class Daemon:
         self.output = None
         self.pipeline: Pipeline | None = None
         self.tracker = Tracker(self.method.tracker, own_id=cfg.ais.own_mmsi)
-        self.fsm = FailsafeMachine(cfg.failsafe, cfg.takeover, cfg.operator, cfg.required_mode)
+        self.fsm = FailsafeMachine(cfg.failsafe, cfg.takeover, cfg.operator, cfg.required_mode,
+                                   cfg.autopilot_failsafe)
+        self.watch = AutopilotWatch(cfg)  # the autopilot's health and who changed its mode
+        self.own_gate = OwnStateGate(cfg, self.boat)  # own state validated (companion/own_state_check.py)
         self.stats = LoopStats()
         self.taps: list[Callable[[str, int, Any], None]] = []  # recorder hook: (kind, t_us, record)
         self.mission_seqs: list[int | None] = []  # per route waypoint: its mission seq (None: start point)
@@ -155,8 +161,8 @@ class Daemon:
         link.open()
         self.out(f"companion: connecting {cfg.mavlink.connection} (output {cfg.output.mode}, takeover "
                  f"{cfg.takeover.mode}, time scale {self.time_scale:g})")
-        bring_up(link, cfg)
-        own = wait_position(link, self.now_us, cfg.mavlink.heartbeat_timeout_s)
+        bring_up(link, cfg, self.watch)
+        own = wait_position(link, self.now_us, cfg.mavlink.heartbeat_timeout_s, self.own_gate)
         route, self.mission_seqs = build_route(cfg.route, link, own)
         self.pipeline = Pipeline(self.method, self.boat, route, cfg.pipeline_mode)
         if cfg.route.from_mission:
@@ -187,7 +193,7 @@ class Daemon:
 
     # ------------------------------------------------------------------ inputs
     def poll(self, t_us: int) -> TickInputs:
-        rec = gather_inputs(self.link, self.ais_link, self.cfg, t_us)
+        rec = gather_inputs(self.link, self.ais_link, self.cfg, t_us, self.watch, self.own_gate)
         self.stats.late_inputs += self._late.count(rec.own)
         self._tap("inputs", t_us, rec)
         return rec
@@ -218,7 +224,9 @@ class Daemon:
         st = inp.autopilot
         fs = self.fsm.update(Inputs(t_us=t, heartbeat_t_us=st.heartbeat_t_us, mode=st.mode, armed=st.armed,
                                     position_t_us=st.position_t_us, gps_fix=st.gps_fix, operator_pwm=st.rc_pwm,
-                                    risk=risk))
+                                    risk=risk, health_ok=st.health.ok, health_reason=st.health.reason,
+                                    mode_change=st.mode_change, mode_pending=st.mode_pending,
+                                    failsafe_active=st.failsafe_active, own_rejected=st.own_rejected))
         if fs.transition is not None:
             self.announce.transition(fs.transition)
         for a in fs.actions:
@@ -294,11 +302,19 @@ class Daemon:
         self._tap("setpoint", self.now_us(), Setpoint(self.now_us(), command=ThrusterCommand.neutral(self.now_us())))
 
     def _action(self, kind: str, arg: str, t: int) -> None:
+        if kind in ("set_mode", "handback"):
+            self.watch.requested(t, arg if kind == "set_mode" else "AUTO")
         do_action(kind, arg, t, link=self.link, output=self.output, output_mode=self.cfg.output.mode,
                   next_mission_seq=self.next_mission_seq, statustext=self.announce.statustext)
 
     # ------------------------------------------------------------------ status
+    def count_rejections(self) -> dict:
+        """Rejected inputs per kind and reason, now (kept in ``stats.rejected``)."""
+        self.stats.rejected = input_rejections(self.link, self.ais_link, self.own_gate.check)
+        return self.stats.rejected
+
     def status_line(self, t: int) -> str:
+        self.count_rejections()
         return status_line(t, self.stats, self.fsm.state, self.fsm.reason, self.link, len(self.tracker),
                            self.decision_diag)
 
@@ -334,6 +350,7 @@ class Daemon:
                 continue
             if now - next_t >= self.dt_us:  # started a whole period late: overrun, restart the schedule
                 self.stats.overruns += 1
+                self.stats.missed_ticks += (now - next_t) // self.dt_us
                 if self.stats.overruns in (1, 10, 100) or self.stats.overruns % 1000 == 0:
                     log.warning("loop overrun #%d: tick %.1f ms late", self.stats.overruns, (now - next_t) / 1000)
                 next_t = now
@@ -351,7 +368,10 @@ class Daemon:
                 if consecutive_errors >= 100:
                     raise
             self._run_t1_us = self.now_us()
-            self.stats.max_tick_us = max(self.stats.max_tick_us, self._run_t1_us - now)
+            took = self._run_t1_us - now
+            self.stats.max_tick_us = max(self.stats.max_tick_us, took)
+            if took > 2 * self.dt_us:
+                self.stats.stall_ticks += 1
 
     def shutdown(self, failure: bool = False) -> None:
         """Neutral per mode (DESIGN §8): orderly exit releases / stops; a failure stops (1500 µs / zero / HOLD)."""
@@ -371,10 +391,13 @@ class Daemon:
             if link is not None:
                 link.close()
         reason = self.exit_reason or ("failure" if failure else "done")
+        self.count_rejections()
         self.out(self.stats.exit_line(reason, self.stats_dict()["loop_hz"]))
 
     def stats_dict(self) -> dict:
-        """The loop's numbers (daemon time; latency in ms) for ``--stats FILE`` and tools/measure_daemon.py."""
+        """The loop's numbers (daemon time; latency in ms) for ``--stats FILE`` and tools/measure_daemon.py, with
+        the rejected inputs per kind and reason and the stalls (ticks over two periods, periods missed)."""
+        self.count_rejections()
         return self.stats.to_dict(self._run_t0_us, self._run_t1_us, self.dt_us, self.time_scale)
 
 # --------------------------------------------------------------------------- CLI
