@@ -204,13 +204,17 @@ class TrackerConfig:
 
     default_radius_m: float = _p("m", 0.0, lo_open=True)
     max_age_s: float = _p("s", 0.0, lo_open=True)  # dropped after this long without a report
-    max_speed_mps: float = _p("m/s", 0.0, lo_open=True)  # reports above are rejected
+    max_speed_mps: float = _p("m/s", 0.0, lo_open=True)  # plausible max: faster velocity / jumps not obeyed
     max_range_m: float = _p("m", 0.0, lo_open=True)  # reports farther are rejected
     pos_sigma_m: float = _p("m", 0.0, lo_open=True)  # measurement noise, position
     vel_sigma_mps: float = _p("m/s", 0.0, lo_open=True)  # measurement noise, velocity
     accel_sigma_mps2: float = _p("m/s^2", 0.0, lo_open=True)  # process noise (white accel)
     inflate_sigmas: float = _p("-", 0.0)  # r_o += inflate_sigmas * position std
     coast_s: float = _p("s", 0.0, lo_open=True, default=30.0)  # no report for longer: track is coasting
+    unknown_speed_sigma_mps: float = _p("m/s", 0.0, lo_open=True, default=5.0)  # new track without velocity
+    jump_margin_m: float = _p("m", 0.0, default=100.0)  # jump test: farther than max_speed*dt + this is held
+    max_tracks: int = _p("-", 1, default=100)  # track cap: the least dangerous beyond it is dropped
+    cap_horizon_s: float = _p("s", 0.0, default=600.0)  # CPA horizon for ranking targets at the cap
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -151,16 +151,36 @@ def test_class_b_24b_before_24a_and_type19_dims(dec):
 @pytest.mark.parametrize(("fields", "reason"), [
     ({"lat": 91.0}, "no_position"),
     ({"lon": 181.0}, "no_position"),
-    ({"speed": 102.3}, "no_sog"),
-    ({"speed": 102.2}, "high_sog"),
-    ({"course": 360.0}, "no_cog"),
-    ({"course": 400.0}, "no_cog"),
 ])
-def test_sentinels_rejected_with_reason(dec, fields, reason):
+def test_no_position_rejected_with_reason(dec, fields, reason):
     data = {"type": 1, "mmsi": 211000008, "lat": 37.8, "lon": -122.3, "speed": 5.0, "course": 10.0,
             "heading": 12, **fields}
     assert dec.feed_lines(vdm(data), 0) == []
     assert dec.stats[reason] == 1 and sum(dec.stats.values()) == 1
+
+
+@pytest.mark.parametrize(("fields", "flag", "stationary"), [
+    ({"speed": 102.3}, "no_sog", False),  # SOG not available
+    ({"speed": 102.2}, "high_sog", False),  # "102.2 kn or more": a lower bound only
+    ({"course": 360.0}, "no_cog", False),  # COG not available under way (5 kn)
+    ({"course": 400.0}, "no_cog", False),  # out of range: as not available
+    ({"course": 360.0, "speed": 0.0}, "stationary_no_cog", True),  # at anchor / moored
+    ({"course": 360.0, "speed": 0.3}, "stationary_no_cog", True),  # drifting, below stationary_sog_kn 0.5
+    ({"course": 360.0, "speed": 102.3}, "no_sog", False),
+])
+def test_unknown_course_or_speed_is_still_a_target(dec, fields, flag, stationary):
+    """A vessel whose course or speed is unknown is an obstacle: reported (stationary, or velocity NaN for the
+    tracker to estimate), flagged, never rejected."""
+    data = {"type": 1, "mmsi": 211000008, "lat": 37.8, "lon": -122.3, "speed": 5.0, "course": 10.0,
+            "heading": 12, **fields}
+    (r,) = dec.feed_lines(vdm(data), 0)
+    n, e = ned(decode(*vdm(data)).lat, decode(*vdm(data)).lon)
+    assert (r.x, r.y) == (pytest.approx(n, abs=1e-6), pytest.approx(e, abs=1e-6)) and r.target_id == 211000008
+    if stationary:
+        assert (r.vn, r.ve) == (0.0, 0.0)
+    else:
+        assert math.isnan(r.vn) and math.isnan(r.ve)
+    assert dec.flagged[flag] == 1 and dec.stats == {}
 
 
 def test_heading_511_is_nan_not_rejected(dec):
@@ -318,8 +338,68 @@ def test_fuzz_random_and_mutated_lines_never_crash(dec):
         reports += dec.feed(line, k * 1000)
     assert reports, "valid lines must still decode amid garbage"
     for r in reports:
-        assert all(math.isfinite(v) for v in (r.x, r.y, r.vn, r.ve))
-        assert math.hypot(r.vn, r.ve) < 102.2 * KN
+        assert math.isfinite(r.x) and math.isfinite(r.y)
+        assert (math.isfinite(r.vn) and math.isfinite(r.ve)) or (math.isnan(r.vn) and math.isnan(r.ve))
+        assert not math.hypot(r.vn, r.ve) >= 102.2 * KN
         assert 0 <= r.nav_status <= 15 and 1 <= r.target_id <= 999_999_999
         assert math.isnan(r.heading) or -math.pi < r.heading <= math.pi
     assert sum(dec.stats.values()) > n_lines * 0.3
+
+
+def test_type27_long_range_position(dec):
+    """Type 27: 1/10' position, whole knots and degrees; 63 kn / 511° are "not available"."""
+    base = {"type": 27, "mmsi": 211000050, "lat": 37.81, "lon": -122.31, "speed": 12, "course": 90, "status": 0}
+    (r,) = dec.feed_lines(vdm(base), 0)
+    m = decode(*vdm(base))
+    n, e = ned(m.lat, m.lon)
+    assert (r.x, r.y) == (pytest.approx(n, abs=1e-6), pytest.approx(e, abs=1e-6))
+    assert abs(m.lat - 37.81) < 1 / 600 and r.vn == pytest.approx(0.0, abs=1e-9) and r.ve == pytest.approx(12 * KN)
+    assert r.nav_status == 0 and math.isnan(r.heading) and r.source == "nmea"
+    (r,) = dec.feed_lines(vdm({**base, "mmsi": 211000051, "speed": 63}), 0)
+    assert math.isnan(r.vn) and dec.flagged["no_sog"] == 1
+    (r,) = dec.feed_lines(vdm({**base, "mmsi": 211000052, "speed": 0, "course": 511}), 0)
+    assert (r.vn, r.ve) == (0.0, 0.0) and dec.flagged["stationary_no_cog"] == 1
+    (r,) = dec.feed_lines(vdm({**base, "mmsi": 211000053, "course": 511}), 0)
+    assert math.isnan(r.vn) and dec.flagged["no_cog"] == 1
+    assert dec.feed_lines(vdm({**base, "mmsi": 211000054, "lat": 91.0, "lon": 181.0}), 0) == []
+    assert dec.stats == {"no_position": 1}
+
+
+def test_type21_aid_to_navigation_is_a_stationary_target(dec):
+    data = {"type": 21, "mmsi": 993660001, "aid_type": 22, "name": "NORTH CARDINAL", "lat": 37.805,
+            "lon": -122.35, "to_bow": 2, "to_stern": 2, "to_port": 1, "to_starboard": 1, "virtual_aid": 0}
+    (r,) = dec.feed_lines(vdm(data), 5)
+    n, e = ned(decode(*vdm(data)).lat, decode(*vdm(data)).lon)
+    assert r.target_id == 993660001 and r.t_us == 5 and (r.vn, r.ve) == (0.0, 0.0)
+    assert (r.x, r.y) == (pytest.approx(n, abs=1e-6), pytest.approx(e, abs=1e-6))  # no heading: no offset
+    assert r.radius == pytest.approx(hull_radius(2, 2, 1, 1)) and dec.accepted["aton"] == 1
+    (r,) = dec.feed_lines(vdm({**data, "mmsi": 993660002, "to_bow": 0, "to_stern": 0, "virtual_aid": 1}), 6)
+    assert math.isnan(r.radius) and (r.vn, r.ve) == (0.0, 0.0)  # a virtual mark is still a hazard to avoid
+
+
+def test_rate_limit_per_mmsi_before_decoding():
+    """At most one position report per MMSI per min_report_interval_s; static data are never limited."""
+    d = AISDecoder.from_config(AISConfig(min_report_interval_s=1.0), origin=ORIGIN)
+    a = position_report_sentences(211000060, 37.8, -122.3, 3.0, 0.5, 0.5)
+    b = position_report_sentences(211000061, 37.8, -122.3, 3.0, 0.5, 0.5)
+    got = [len(d.feed_lines(s, t)) for t, s in ((0, a), (0, b), (400_000, a), (999_999, a), (1_000_000, a),
+                                                (1_500_000, b))]
+    assert got == [1, 1, 0, 0, 1, 1] and d.stats == {"rate_limited": 2}
+    for t in range(5):
+        d.feed_lines(static_report_sentences(211000060, "S", 2, 2, 1, 1), 1_000_001 + t)
+    assert d.accepted["static"] == 5 and d.stats == {"rate_limited": 2}
+    off = AISDecoder.from_config(AISConfig(min_report_interval_s=0.0), origin=ORIGIN)
+    assert sum(len(off.feed_lines(a, 0)) for _ in range(5)) == 5
+
+
+def test_local_frame_is_pymap3d_geodetic2ned():
+    from companion.links.ais import LocalFrame
+    rng = random.Random(3)
+    for _ in range(200):
+        origin = (rng.uniform(-80, 80), rng.uniform(-180, 180), rng.uniform(-50, 50))
+        lat, lon = origin[0] + rng.uniform(-0.5, 0.5), origin[1] + rng.uniform(-0.5, 0.5)
+        n, e, _ = pymap3d.geodetic2ned(lat, lon, origin[2], *origin)
+        got = LocalFrame(origin).ned(lat, lon)
+        assert got == (pytest.approx(n, abs=1e-6), pytest.approx(e, abs=1e-6))
+    with pytest.raises(ValueError):
+        LocalFrame((91.0, 0.0, 0.0))

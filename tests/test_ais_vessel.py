@@ -10,7 +10,7 @@ import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from companion.core.types import US
-from companion.links import ais
+from companion.links import ais_vessel as ais
 from companion.links.ais import (
     AISConfig,
     AISVesselDeduper,
@@ -82,9 +82,6 @@ def test_dict_input_and_unknown_heading_uses_cog_for_offset():
 
 
 @pytest.mark.parametrize(("change", "reason"), [
-    ({"flags_clear": mavlink.AIS_FLAGS_VALID_COG}, "no_cog"),
-    ({"flags_clear": mavlink.AIS_FLAGS_VALID_VELOCITY}, "no_velocity"),
-    ({"flags_set": mavlink.AIS_FLAGS_HIGH_VELOCITY}, "high_velocity"),
     ({"lat": 910000000}, "no_position"),
     ({"lon": 1810000000}, "no_position"),
     ({"lat": 0, "lon": 0}, "no_position"),
@@ -101,12 +98,39 @@ def test_rejections_by_reason(change, reason):
     assert stats == Counter({reason: 1})
 
 
+@pytest.mark.parametrize(("change", "flag", "stationary"), [
+    ({"flags_clear": mavlink.AIS_FLAGS_VALID_COG}, "no_cog", False),  # 5 m/s, course unknown
+    ({"flags_clear": mavlink.AIS_FLAGS_VALID_COG, "velocity": 20}, "stationary_no_cog", True),  # 0.2 m/s
+    ({"COG": 36000}, "no_cog", False),  # VALID_COG set with an out-of-range COG: as unknown
+    ({"flags_clear": mavlink.AIS_FLAGS_VALID_VELOCITY}, "no_sog", False),
+    ({"flags_set": mavlink.AIS_FLAGS_HIGH_VELOCITY}, "high_velocity", False),  # a lower bound only
+])
+def test_unknown_course_or_speed_is_still_a_target(change, flag, stationary):
+    """No VALID_COG / VALID_VELOCITY, or HIGH_VELOCITY: the vessel is reported (stationary at low speed, else
+    with its velocity NaN for the tracker to estimate) and flagged, never rejected."""
+    change, f = dict(change), fields()
+    f["flags"] &= ~change.pop("flags_clear", 0)
+    f["flags"] |= change.pop("flags_set", 0)
+    f.update(change)
+    flagged = Counter()
+    r = parse_ais_vessel(wire(f), 0, ORIGIN, flagged=flagged)
+    n, e, _ = pymap3d.geodetic2ned(-33.84, 151.21, 0.0, *ORIGIN)
+    assert r.target_id == MMSI and abs(r.x - n) < 20 and abs(r.y - e) < 20  # hull centre: within the hull
+    if stationary:
+        assert (r.vn, r.ve) == (0.0, 0.0)
+    else:
+        assert math.isnan(r.vn) and math.isnan(r.ve)
+    assert flagged[flag] == 1
+    rx = AISVesselReceiver(ORIGIN)
+    assert rx.handle(wire(f), 0) is not None and rx.stats == {} and rx.flagged[flag] == 1
+
+
 def test_invalid_cog_and_speed_sent_as_zero_with_flag_cleared():
     f = fields(cog_rad=math.nan, sog_mps=math.nan)
     assert f["COG"] == 0 and f["velocity"] == 0
     assert not f["flags"] & (mavlink.AIS_FLAGS_VALID_COG | mavlink.AIS_FLAGS_VALID_VELOCITY)
-    stats = Counter()
-    assert ais_vessel_to_report(wire(f), 0, ORIGIN, stats=stats) is None and stats["no_velocity"] == 1
+    r = ais_vessel_to_report(wire(f), 0, ORIGIN)  # the zeros are not taken for a stopped vessel
+    assert math.isnan(r.vn) and math.isnan(r.ve)
     # a real 0 m/s with the flag set is a valid stopped vessel
     r = ais_vessel_to_report(wire(fields(sog_mps=0.0)), 0, ORIGIN)
     assert (r.vn, r.ve) == (0.0, 0.0)

@@ -2,14 +2,14 @@
 
 from __future__ import annotations
 
-import copy
 import dataclasses
 
 import numpy as np
 import pytest
+from filterpy.common import Q_discrete_white_noise
+from filterpy.kalman import KalmanFilter
 
 from companion.config import load_method
-from companion.core import tracker as trk
 from companion.core.tracker import Tracker
 from companion.core.types import US, TargetReport
 
@@ -61,7 +61,6 @@ def test_rejections_counted_by_reason():
         (rep(99, 11.0), "own"),
         (rep(2, 11.0, x=np.nan), "nan"),
         (rep(2, 11.0, vn=np.inf), "nan"),
-        (rep(2, 11.0, vn=25.0, ve=20.0), "speed"),  # 32 m/s > 30
         (rep(2, 11.0, x=20000.0, y=300.0), "range"),
         (rep(1, 9.0), "out_of_order"),
         (rep(1, 10.0), "out_of_order"),  # exact repeat (e.g. AIS_VESSEL re-sent)
@@ -71,8 +70,12 @@ def test_rejections_counted_by_reason():
     tr.predict(200 * US)  # the tracker has now seen t = 200 s
     assert not tr.report(rep(3, 139.0))  # 61 s older than the newest time, max age 60 s
     assert tr.report(rep(3, 141.0))
-    assert tr.rejected == {"own": 1, "nan": 2, "speed": 1, "range": 1, "out_of_order": 2, "stale": 1}
+    assert tr.rejected == {"own": 1, "nan": 2, "range": 1, "out_of_order": 2, "stale": 1}
     assert sorted(tr.tracks) == [1, 3] and tr.accepted == 2
+    # an implausible reported speed is not obeyed: the position is used, the velocity is not
+    assert tr.report(rep(4, 150.0, vn=25.0, ve=20.0))  # 32 m/s > 30
+    assert tr.flagged["implausible_speed"] == 1 and tr.tracks[4].vn == 0.0 and tr.tracks[4].ve == 0.0
+    assert tr.pop_events() == [(150 * US, 4, "implausible_speed")] and tr.pop_events() == []
 
 
 def test_drop_stale_and_coasting():
@@ -91,30 +94,90 @@ def test_predict_is_idempotent_and_leaves_filters_alone():
     tr.report(rep(1, 0.0))
     tr.report(rep(1, 10.0, x=110.0, y=-45.0))
     tr.report(rep(2, 5.0, x=-30.0, y=20.0, vn=0.0, ve=-2.0))
-    x0 = {i: t.kf.x.copy() for i, t in tr.tracks.items()}
+    x0 = {i: t.x.copy() for i, t in tr.tracks.items()}
     a = tr.predict(int(25 * US))
     tr.predict(int(400 * US))
     b = tr.predict(int(25 * US))
     for f in ("ids", "p", "v", "radius", "nav_status"):
         assert np.array_equal(getattr(a, f), getattr(b, f))
     for i, t in tr.tracks.items():
-        assert np.array_equal(t.kf.x, x0[i]) and t.t_us in (5 * US, 10 * US)
+        assert np.array_equal(t.x, x0[i]) and t.t_us in (5 * US, 10 * US)
     assert a.ids.tolist() == [1, 2]
     assert a.p[1] == pytest.approx([-30.0, 20.0 - 2.0 * 20.0])  # first report only: pure extrapolation
 
 
-def test_vectorised_predict_matches_filterpy():
+def _filterpy_track(cfg, reports):
+    """The same reports through filterpy's general KalmanFilter (H = I, or H = [I 0] without velocity)."""
+    kf, t_us = None, None
+    R = np.diag([cfg.pos_sigma_m**2] * 2 + [cfg.vel_sigma_mps**2] * 2)
+    for r in reports:
+        known = np.isfinite(r.vn) and np.isfinite(r.ve)
+        if kf is None:
+            kf = KalmanFilter(dim_x=4, dim_z=4)
+            kf.x = np.array([r.x, r.y, r.vn, r.ve]) if known else np.array([r.x, r.y, 0.0, 0.0])
+            kf.P = R.copy()
+            if not known:
+                kf.P[2, 2] = kf.P[3, 3] = cfg.unknown_speed_sigma_mps**2
+            kf.H, kf.R = np.eye(4), R.copy()
+        else:
+            dt = (r.t_us - t_us) / US
+            F = np.eye(4)
+            F[0, 2] = F[1, 3] = dt
+            kf.predict(F=F, Q=Q_discrete_white_noise(dim=2, dt=dt, var=cfg.accel_sigma_mps2**2, block_size=2,
+                                                     order_by_dim=False))
+            if known:
+                kf.update(np.array([r.x, r.y, r.vn, r.ve]))
+            else:
+                kf.update(np.array([r.x, r.y]), R=R[:2, :2], H=np.eye(4)[:2])
+        t_us = r.t_us
+    return kf
+
+
+@pytest.mark.parametrize("cfg", [CFG, SEA])
+def test_closed_form_update_is_filterpys_kalman_filter(cfg):
+    """The closed-form update gives filterpy's numbers (to rounding) for irregular full and position-only
+    reports, state and full 4x4 covariance; and predict agrees with filterpy's predict."""
+    rng = np.random.default_rng(7)
+    for trial in range(20):
+        reports, t = [], 0.0
+        p, v = rng.normal(0, 300, 2), rng.normal(0, 4, 2)
+        for k in range(int(rng.integers(2, 30))):
+            t += float(rng.uniform(0.5, 40.0))
+            pos = p + v * t + rng.normal(0, cfg.pos_sigma_m, 2)
+            vel = v + rng.normal(0, cfg.vel_sigma_mps, 2) if (k > 0 or trial % 2) and rng.random() < 0.7 \
+                else (np.nan, np.nan)
+            reports.append(rep(5, t, pos[0], pos[1], vel[0], vel[1]))
+        tr = Tracker(dataclasses.replace(cfg, jump_margin_m=1e6))
+        for r in reports:
+            assert tr.report(r)
+        kf = _filterpy_track(cfg, reports)
+        got = tr.tracks[5]
+        np.testing.assert_allclose(got.x, kf.x.ravel(), rtol=1e-9, atol=1e-9)
+        np.testing.assert_allclose(got.P, kf.P, rtol=1e-9, atol=1e-12)
+        dt = int(rng.integers(0, 60 * US)) / US  # whole µs, as the tracker's clock
+        kf.predict(F=np.array([[1, 0, dt, 0], [0, 1, 0, dt], [0, 0, 1, 0], [0, 0, 0, 1.0]]),
+                   Q=Q_discrete_white_noise(dim=2, dt=dt, var=cfg.accel_sigma_mps2**2, block_size=2,
+                                            order_by_dim=False))
+        ts = tr.predict(reports[-1].t_us + int(round(dt * US)))
+        np.testing.assert_allclose(ts.p[0], kf.x[:2].ravel(), rtol=1e-9, atol=1e-9)
+        np.testing.assert_allclose(ts.v[0], kf.x[2:].ravel(), rtol=1e-9, atol=1e-9)
+        sigma = np.sqrt(np.linalg.eigvalsh(kf.P[:2, :2]).max())
+        assert ts.radius[0] == pytest.approx(cfg.default_radius_m + cfg.inflate_sigmas * sigma, rel=1e-9)
+
+
+def test_positions_only_give_the_velocity_and_an_inflated_radius():
+    """A vessel with no course/speed (vn = ve = NaN) is tracked: velocity from successive positions, its
+    uncertainty inflating the radius meanwhile."""
     tr = Tracker(SEA)
-    tr.report(rep(1, 0.0))
-    tr.report(rep(1, 12.0, x=113.0, y=-43.0, vn=1.1, ve=0.6))
-    kf = copy.deepcopy(tr.tracks[1].kf)
-    dt = 17.5
-    kf.predict(F=trk._F(dt), Q=trk._Q(dt, SEA.accel_sigma_mps2**2))
-    ts = tr.predict(int((12.0 + dt) * US))
-    assert ts.p[0] == pytest.approx(kf.x[:2].ravel())
-    assert ts.v[0] == pytest.approx(kf.x[2:].ravel())
-    sigma = np.sqrt(np.linalg.eigvalsh(kf.P[:2, :2]).max())
-    assert ts.radius[0] == pytest.approx(SEA.default_radius_m + SEA.inflate_sigmas * sigma)
+    v = np.array([2.0, -1.0])
+    assert tr.report(rep(3, 0.0, 0.0, 0.0, np.nan, np.nan))
+    r_first = tr.predict(10 * US).radius[0]
+    assert r_first > SEA.default_radius_m + SEA.unknown_speed_sigma_mps * 10 * 0.9  # v unknown: ~5 m/s x 10 s
+    for t in range(10, 200, 10):
+        assert tr.report(rep(3, float(t), *(v * t), np.nan, np.nan))
+    ts = tr.predict(200 * US)
+    assert ts.v[0] == pytest.approx(v, abs=0.05) and ts.p[0] == pytest.approx(v * 200, abs=1.0)
+    assert ts.radius[0] < r_first and tr.flagged["no_velocity"] == 20 and tr.rejected == {}
 
 
 def test_radius_default_reported_and_kept():

@@ -60,13 +60,16 @@ class AISUdpSource(LineSource):
     """Receive NMEA sentences as UDP datagrams on ``host:port`` (port 0 picks a free port: see ``port``).
 
     The socket is bound in the constructor and closed by ``close()`` / leaving the ``with`` block.
-    ``poll`` reads at most ``max_datagrams`` datagrams per call so that a flood cannot stall the loop.
+    ``poll`` reads at most ``max_datagrams`` datagrams and stops once ``max_bytes`` bytes are read, so that a
+    flood cannot stall the loop: what is left waits in the socket's receive buffer (where the kernel drops
+    what does not fit). Bounding the *decode* work is `companion.links.ais.AISLink`'s job.
     """
 
     def __init__(self, host: str = "127.0.0.1", port: int = 10110, *, max_datagrams: int = 256,
-                 rcvbuf_bytes: int | None = None) -> None:
+                 max_bytes: int = 256 * 1024, rcvbuf_bytes: int | None = None) -> None:
         self.stats = Counter()
         self.max_datagrams = int(max_datagrams)
+        self.max_bytes = int(max_bytes)
         self._sock: socket.socket | None = None
         try:
             sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -93,7 +96,11 @@ class AISUdpSource(LineSource):
         if self._sock is None:
             raise AISLinkError("AIS UDP: poll() on a closed source")
         lines: list[str] = []
+        nbytes = 0
         for _ in range(self.max_datagrams):
+            if nbytes >= self.max_bytes:
+                self.stats["byte_cap"] += 1  # not a loss: the rest is read at the next poll
+                break
             try:
                 data = self._sock.recv(65535)
             except (BlockingIOError, InterruptedError):
@@ -103,8 +110,10 @@ class AISUdpSource(LineSource):
                 log.debug("AIS UDP: recv error %s", exc)
                 break
             self.stats["datagrams"] += 1
+            nbytes += len(data)
             lines.extend(split_lines(data))
         self.stats["lines"] += len(lines)
+        self.stats["bytes"] += nbytes
         return lines
 
     def close(self) -> None:
