@@ -200,7 +200,7 @@ class Daemon:
         new_pos = pos_rx is not None and pos_rx != self._lat_seen_us
         if new_pos and self._sp_wait_rx is None:
             self._sp_wait_rx = pos_rx
-        targets = self.tracking.update(t, inp.reports)
+        targets = self.tracking.update(t, inp.reports, inp.own)
         own = inp.own if inp.own is not None and finite(inp.own) else None
         engaged_before = self.fsm.state in ENGAGED
         # avoidance decision at its own rate (risk for on_risk, v_R for the guided outputs)

@@ -138,6 +138,14 @@ def wait_position(link: MavlinkLink, now_us: Callable[[], int], timeout_s: float
         link.poll(0.05)
 
 
+_EVENT_MEANING = {
+    "implausible_speed": "reported speed above the plausible maximum: position used, velocity not",
+    "implausible_jump": "position jump beyond the plausible speed: held until the next report confirms it",
+    "jump_confirmed": "the jump was confirmed: track re-initialised there",
+    "track_cap_evicted": "dropped at the track cap for a more dangerous target",
+}
+
+
 class TargetTracking:
     """The tracker stage: reports in, `TargetSet` predicted to t; logs targets dropped, coasting on their
     Kalman filter, and reporting again. ``on_drop(mmsi)`` is called for each dropped target."""
@@ -148,11 +156,29 @@ class TargetTracking:
         self.max_age_s, self.coast_s = max_age_s, coast_s
         self.on_drop = on_drop
         self.coasting: set[int] = set()
+        self._event_logged: dict[tuple[int, str], int] = {}  # (mmsi, what) -> t_us last logged
 
-    def update(self, t: int, reports) -> TargetSet:
+    def _log_events(self, events) -> None:
+        """The tracker's events (implausible targets, track cap), logged at most once per MMSI and kind per minute."""
+        for t_us, mmsi, what in events:
+            if what == "track_cap_evicted" and self.on_drop is not None:
+                self.on_drop(mmsi)
+            last = self._event_logged.get((mmsi, what))
+            if last is not None and 0 <= t_us - last < 60 * US:
+                continue
+            if len(self._event_logged) > 4096:
+                self._event_logged.clear()
+            self._event_logged[(mmsi, what)] = t_us
+            log.warning("target MMSI %d: %s (%s; logged at most once a minute)", mmsi, what.replace("_", " "),
+                        _EVENT_MEANING.get(what, ""))
+
+    def update(self, t: int, reports, own: OwnState | None = None) -> TargetSet:
         tracker = self.tracker
+        if own is not None:  # the track cap keeps the targets most dangerous to own ship
+            tracker.set_reference(own.x, own.y, own.vn, own.ve)
         for rep in reports:
             tracker.report(rep)
+        self._log_events(tracker.pop_events())
         for i in tracker.drop_stale(t):
             log.warning("target MMSI %d dropped: no report for %.0f s", i, self.max_age_s)
             self.coasting.discard(i)

@@ -201,3 +201,13 @@ def test_deduper_tolerance_zero_needs_exact_time():
     assert d.accept(r) and not d.accept(r)
     assert d.accept(parse_ais_vessel(fields(), 5 * US + 1, ORIGIN))
     assert d.dropped == Counter({"repeat": 1})
+
+
+def test_receiver_rate_limits_per_mmsi():
+    rx = AISVesselReceiver.from_config(AISConfig(min_report_interval_s=1.0), ORIGIN)
+    lats = iter(range(10))
+    def new(mmsi=MMSI):  # noqa: E306 - a new position every time, so that the deduper lets it through
+        return wire(fields(mmsi=mmsi, lat=-33.84 + 1e-4 * next(lats), tslc_s=0))
+    got = [rx.handle(new(), t) is not None for t in (0, 300_000, 900_000, 1_000_000)]
+    assert got == [True, False, False, True] and rx.handle(new(MMSI + 1), 1_000_001) is not None
+    assert rx.stats == {"rate_limited": 2} and rx.accepted["position"] == 3

@@ -213,3 +213,48 @@ def test_nav_status_and_heading_kept():
 def test_empty_predict():
     ts = Tracker(CFG).predict(0)
     assert len(ts) == 0 and ts.p.shape == (0, 2)
+
+
+def test_track_cap_keeps_the_nearest_and_most_dangerous():
+    tr = Tracker(dataclasses.replace(SEA, max_tracks=3, inflate_sigmas=0.0))
+    for tid, north in ((1, 1000.0), (2, 2000.0), (3, 3000.0)):  # stationary, due north
+        assert tr.report(rep(tid, 0.0, north, 0.0, 0.0, 0.0))
+    assert tr.report(rep(4, 1.0, 500.0, 0.0, 0.0, 0.0))  # nearer than 3: 3 goes
+    assert sorted(tr.tracks) == [1, 2, 4] and tr.rejected == {"track_cap": 1}
+    assert not tr.report(rep(5, 2.0, 0.0, 5000.0, 0.0, 0.0))  # farther than all: not taken
+    assert sorted(tr.tracks) == [1, 2, 4] and tr.rejected == {"track_cap": 2}
+    # 4 km away but heading straight at own ship at 10 m/s: CPA distance 0 within the horizon, more
+    # dangerous than a stationary target 2 km away
+    assert tr.report(rep(6, 3.0, -4000.0, 0.0, 10.0, 0.0))
+    assert sorted(tr.tracks) == [1, 4, 6] and tr.rejected == {"track_cap": 3}
+    assert [e[1:] for e in tr.pop_events()] == [(3, "track_cap_evicted"), (2, "track_cap_evicted")]
+    # the ranking is about own ship (set_reference), not the origin: own near 5 -> 5 is the nearest now
+    tr.set_reference(0.0, 4900.0, 0.0, 0.0)
+    assert tr.report(rep(5, 4.0, 0.0, 5000.0, 0.0, 0.0))
+    assert 5 in tr.tracks and len(tr.tracks) == 3
+    # reports of tracked targets are never capped
+    assert tr.report(rep(5, 5.0, 0.0, 5000.0, 0.0, 0.0)) and tr.rejected["track_cap"] == 4
+
+
+def test_jump_is_held_until_the_next_report_confirms_it():
+    """A position jump beyond max_speed·dt + jump_margin is not obeyed: held as a hypothesis; a next report
+    consistent with the old track discards it, one consistent with the jump re-initialises the track."""
+    cfg = dataclasses.replace(SEA, max_speed_mps=25.7, jump_margin_m=100.0)  # 50 kn
+    tr = Tracker(cfg)
+    for t in range(0, 60, 10):
+        assert tr.report(rep(8, float(t), 5.0 * t, 0.0, 5.0, 0.0))
+    before = tr.tracks[8].x.copy()
+    assert not tr.report(rep(8, 60.0, 300.0, 5000.0, 5.0, 0.0))  # 5 km in 10 s: 500 m/s
+    assert tr.rejected == {"implausible": 1} and np.array_equal(tr.tracks[8].x, before)
+    assert tr.tracks[8].held is not None
+    assert tr.report(rep(8, 70.0, 350.0, 0.0, 5.0, 0.0))  # the old track goes on: the jump was an outlier
+    assert tr.tracks[8].held is None and tr.tracks[8].jumps == 0 and tr.tracks[8].n_reports == 7
+    assert not tr.report(rep(8, 80.0, 400.0, 5000.0, 5.0, 0.0))  # jumps again ...
+    assert tr.report(rep(8, 90.0, 450.0, 5000.0, 5.0, 0.0))  # ... and the next report confirms it
+    t8 = tr.tracks[8]
+    assert (t8.n, t8.e, t8.jumps, t8.n_reports) == (450.0, 5000.0, 1, 1)
+    assert tr.flagged["jump_confirmed"] == 1 and tr.rejected == {"implausible": 2}
+    assert [e[2] for e in tr.pop_events()] == ["implausible_jump", "implausible_jump", "jump_confirmed"]
+    # a move within max speed (plus the margin) is normal, however large
+    assert tr.report(rep(8, 100.0, 450.0 + 25.7 * 10 + 99.0, 5000.0, 5.0, 0.0))
+    assert tr.rejected["implausible"] == 2

@@ -108,7 +108,8 @@ class Tracker:
         self._rp, self._rv = cfg.pos_sigma_m**2, cfg.vel_sigma_mps**2
         self._var = cfg.accel_sigma_mps2**2
         self._ref = (0.0, 0.0, 0.0, 0.0)  # own n, e, vn, ve for the track cap's ranking
-        self._stack_cache: tuple | None = None  # (ids, S (N, 8), t_us (N,)) until a track changes
+        self._stack_cache: tuple | None = None  # (ids, S (N, 8), t_us (N,)): see _stack
+        self._rows: dict[int, int] = {}  # id -> row of the stack
 
     def __len__(self) -> int:
         return len(self.tracks)
@@ -158,6 +159,7 @@ class Tracker:
             if len(self.tracks) >= cfg.max_tracks and not self._make_room(rep, vel_known):
                 return self._reject("track_cap")
             self.tracks[tid] = self._new_track(rep, vel_known)
+            self._stack_cache = None
         elif self._jumped(tr, rep, t_us):
             held = tr.held
             if held is not None and self._consistent(held.x, held.y, held.t_us, x, y, t_us):
@@ -170,9 +172,10 @@ class Tracker:
                 tr.held = rep
                 self.events.append((t_us, tid, "implausible_jump"))
                 return self._reject("implausible")
+            self._stack_cache = None
         else:
             self._update(tr, rep, t_us, x, y, vn, ve, vel_known)
-        self._stack_cache = None
+            self._restack(tr)
         self._see(t_us)
         self.accepted += 1
         return True
@@ -259,14 +262,24 @@ class Tracker:
     # ------------------------------------------------------------------ prediction
 
     def _stack(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(ids (N,) sorted, S (N, 8) = n, e, vn, ve, pa, pb, pc, radius, t_us (N,)), cached until a report."""
+        """(ids (N,) sorted, S (N, 8) = n, e, vn, ve, pa, pb, pc, radius, t_us (N,)), kept up to date row by row
+        (``_restack``) and rebuilt when tracks come or go."""
         if self._stack_cache is None:
             ids = sorted(self.tracks)
             trs = [self.tracks[i] for i in ids]
             S = np.array([(t.n, t.e, t.vn, t.ve, t.pa, t.pb, t.pc, t.radius) for t in trs], dtype=float)
+            self._rows = {i: k for k, i in enumerate(ids)}
             self._stack_cache = (np.array(ids, dtype=np.int64), S.reshape(len(ids), 8),
-                                 np.array([t.t_us for t in trs], dtype=np.int64))
-        return self._stack_cache
+                                 np.array([t.t_us for t in trs], dtype=np.int64),
+                                 np.array([t.nav_status for t in trs], dtype=np.int64))
+        return self._stack_cache[:3]
+
+    def _restack(self, t: Track) -> None:
+        if self._stack_cache is not None:
+            _ids, S, T, nav = self._stack_cache
+            k = self._rows[t.target_id]
+            S[k] = (t.n, t.e, t.vn, t.ve, t.pa, t.pb, t.pc, t.radius)
+            T[k], nav[k] = t.t_us, t.nav_status
 
     def predict(self, t_us: int) -> TargetSet:
         """All tracks predicted to ``t_us`` (copies; stored filters unchanged), radius inflated by inflate_sigmas·σ_max(P_pos).
@@ -287,8 +300,7 @@ class Tracker:
         # have the same variance and no covariance, so that is also the largest eigenvalue
         pa = ((S[:, 4] + S[:, 5] * dt) + dt * S[:, 5]) + (dt * S[:, 6]) * dt + a**4 / 4 * self._var
         radius = S[:, 7] + self.cfg.inflate_sigmas * np.sqrt(pa)
-        nav = [self.tracks[i].nav_status for i in ids.tolist()]
-        return TargetSet.of(ids.tolist(), pos, S[:, 2:4].copy(), radius, nav)
+        return TargetSet(ids=ids.copy(), p=pos, v=S[:, 2:4].copy(), radius=radius, nav_status=self._stack_cache[3].copy())
 
     def _predict_reference(self, t_us: int) -> TargetSet:
         """``predict`` as first written (stacked F, Q and einsum on full 4x4 P); kept for the equivalence tests."""

@@ -28,15 +28,17 @@ import time
 from collections import Counter, deque
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
+from functools import reduce
+from operator import xor
 from typing import Any
 
 from pyais.exceptions import AISBaseException
 from pyais.messages import AISSentence, NMEASentenceFactory
-from pyais.util import compute_checksum
 
 from companion.core.types import NAV_STATUS_UNDEFINED, US, TargetReport
 from companion.links.ais_common import (
     KNOT,
+    LOG_INTERVAL_US,
     AISConfig,
     AISDecodeError,
     Counted,
@@ -80,13 +82,13 @@ _SENTENCE_RE = re.compile(rb"^![A-Z]{2}VD[MO],[1-9],[1-9],[0-9]?,[AB12]?,[0-W`-w
 _SINGLE_VDM_RE = re.compile(rb"^![A-Z]{2}VDM,1,1,[0-9]?,[AB12]?,([0-W`-w]{7})[0-W`-w]*,[0-5]\*([0-9A-Fa-f]{2})$")
 
 
-def _sixbit(payload7: bytes) -> int:
+_SIXBIT = bytes(((c - 48 - 8) if c - 48 > 40 else c - 48) & 0x3F for c in range(256))  # armour -> 6 bits
+
+
+def _sixbit(payload7: bytes | str) -> int:
     """The first 42 bits of an armoured AIS payload (7 characters) as an integer."""
-    v = 0
-    for c in payload7:
-        c -= 48
-        v = (v << 6) | (c - 8 if c > 40 else c)
-    return v
+    b = (payload7.encode() if isinstance(payload7, str) else payload7).translate(_SIXBIT)
+    return (b[0] << 36) | (b[1] << 30) | (b[2] << 24) | (b[3] << 18) | (b[4] << 12) | (b[5] << 6) | b[6]
 
 
 @dataclass
@@ -157,7 +159,15 @@ class AISDecoder(Counted):
         if self._pending:
             self._expire(t_rx_us)
         try:
-            report = self._feed(line, t_rx_us)
+            raw = self._raw(line)
+            early = self._fast_check(raw, t_rx_us)
+            if early is not None:  # counted without building an exception: the flood path
+                self.stats[early] += 1
+                if self.stats[early] == 1 or t_rx_us - self._logged.get(early, (0, 0))[0] >= LOG_INTERVAL_US:
+                    self.stats[early] -= 1
+                    self._reject(AISDecodeError(early), line, t_rx_us)
+                return []
+            report = self._feed(raw, t_rx_us)
         except AISDecodeError as err:
             self._reject(err, line, t_rx_us)
             return []
@@ -171,24 +181,24 @@ class AISDecoder(Counted):
             del self._pending[k]
             self._reject(AISDecodeError("fragment_timeout", f"incomplete multi-part message {k}"), "", t_rx_us)
 
-    def _fast_check(self, raw: bytes, t_rx_us: int) -> None:
-        """Single-sentence VDM: checksum, own MMSI and rate limit before the full decode (raises)."""
+    def _fast_check(self, raw: bytes, t_rx_us: int) -> str | None:
+        """Single-sentence VDM: checksum, own MMSI and rate limit before the full decode; the reason to drop
+        the line, or None to go on."""
         m = _SINGLE_VDM_RE.match(raw)
         if m is None:
-            return
-        if compute_checksum(raw) != int(m.group(2), 16):
-            raise AISDecodeError("bad_checksum")
+            return None
+        if reduce(xor, raw[1:-3], 0) != int(m.group(2), 16):
+            return "bad_checksum"
         head = _sixbit(m.group(1))
         msg_type, mmsi = head >> 36, (head >> 4) & 0x3FFFFFFF
         if msg_type in _POSITION_TYPES:
             if self.own_mmsi is not None and mmsi == self.own_mmsi:
-                raise AISDecodeError("own_mmsi", str(mmsi))
+                return "own_mmsi"
             if not self.rate_limit.allow(mmsi, t_rx_us):
-                raise AISDecodeError("rate_limited", str(mmsi))
+                return "rate_limited"
+        return None
 
-    def _feed(self, line: str | bytes, t_rx_us: int) -> TargetReport | None:
-        raw = self._raw(line)
-        self._fast_check(raw, t_rx_us)
+    def _feed(self, raw: bytes, t_rx_us: int) -> TargetReport | None:
         sentence = self._parse(raw)
         if sentence.frag_cnt == 1:
             return self._message(sentence, t_rx_us)
