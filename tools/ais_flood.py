@@ -119,6 +119,15 @@ def _free_udp_port() -> int:
         return s.getsockname()[1]
 
 
+def _cpu_s(pid: int) -> float:
+    """User + system CPU seconds of a process (Linux /proc), NaN elsewhere."""
+    try:
+        f = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+        return (int(f[11]) + int(f[12])) / os.sysconf("SC_CLK_TCK")
+    except (OSError, IndexError, ValueError):
+        return math.nan
+
+
 class _Proc:
     def __init__(self, args: list[str], cwd: Path):
         self.p = subprocess.Popen(args, cwd=cwd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
@@ -154,12 +163,12 @@ class _Proc:
         return self.p.returncode
 
 
-def daemon_config(mport: int, aport: int, extra_ais: str = "") -> str:
+def daemon_config(mport: int, aport: int, extra_ais: str = "", method: str = "default") -> str:
     from companion.core.geometry import ned_to_geodetic
 
     lat, lon = ned_to_geodetic(600.0, 0.0, ORIGIN)
     return f"""
-method = "default"
+method = {json.dumps(method)}
 boat = "otter"
 [mavlink]
 connection = "udpin:127.0.0.1:{mport}"
@@ -190,29 +199,41 @@ interval_s = 1.0
 
 def flood_run(duration_s: float, rate: float, n_mmsi: int, *, per_datagram: int = 1, packed: float = 0.0,
               traffic: list[list[str]] | None = None, workdir: Path | None = None, extra_ais: str = "",
-              start_timeout_s: float = 60.0) -> dict:
+              start_timeout_s: float = 60.0, profile: str | None = None, max_tracks: int | None = None) -> dict:
     """One run of vehicle + daemon with the flood for ``duration_s`` (wall = daemon time); the daemon's
     ``--stats`` numbers plus what was sent and the last status line's target count."""
     tmp = Path(workdir) if workdir else Path(tempfile.mkdtemp(prefix="ais_flood_"))
     tmp.mkdir(parents=True, exist_ok=True)
     mport, aport = _free_udp_port(), _free_udp_port()
+    method = "default"
+    if max_tracks is not None:  # the default method with another track cap
+        from companion.config import resolve
+
+        text = resolve("default").read_text()
+        text = "\n".join(f"max_tracks = {int(max_tracks)}" if line.startswith("max_tracks") else line
+                         for line in text.splitlines())
+        (tmp / "method.toml").write_text(text + "\n")
+        method = str(tmp / "method.toml")
     cfg = tmp / "flood.toml"
-    cfg.write_text(daemon_config(mport, aport, extra_ais))
+    cfg.write_text(daemon_config(mport, aport, extra_ais, method))
     stats_path = tmp / "stats.json"
     py = sys.executable
     vehicle = _Proc([py, "-m", "sitl.cli", "vehicle", "--boat", "otter", "--lat", str(ORIGIN[0]), "--lon",
                      str(ORIGIN[1]), "--heading", "0", "--out", f"udpout:127.0.0.1:{mport}"], tmp)
-    daemon = _Proc([py, "-m", "companion.cli", "run", "--config", str(cfg), "--stats", str(stats_path)], tmp)
+    if traffic is None and rate > 0:
+        traffic = make_traffic(n_mmsi, int(duration_s) + 2)
+    prof = ["-m", "cProfile", "-o", str(Path(profile).resolve())] if profile else []
+    daemon = _Proc([py, *prof, "-m", "companion.cli", "run", "--config", str(cfg), "--stats", str(stats_path)], tmp)
     flood = None
     try:
         if not daemon.wait_for("companion: route", start_timeout_s):
             raise RuntimeError("the daemon did not start:\n" + "\n".join(daemon.lines[-30:]))
+        cpu0, wall0 = _cpu_s(daemon.p.pid), time.monotonic()
         if rate > 0 or packed > 0:
-            if traffic is None and rate > 0:
-                traffic = make_traffic(n_mmsi, int(duration_s) + 2)
             flood = Flood(aport, traffic or [], rate, per_datagram, packed)
             flood.start()
         time.sleep(duration_s)
+        cpu = (_cpu_s(daemon.p.pid) - cpu0) / (time.monotonic() - wall0)
     finally:
         if flood is not None:
             flood.stop_event.set()
@@ -229,6 +250,7 @@ def flood_run(duration_s: float, rate: float, n_mmsi: int, *, per_datagram: int 
     out["sent_datagrams"] = flood.sent_datagrams if flood else 0
     out["sent_packed"] = flood.sent_packed if flood else 0
     out["daemon_exit"] = rc
+    out["daemon_cpu_fraction"] = cpu  # CPU seconds per wall second over the window (1.0 = one core)
     out["daemon_tail"] = daemon.lines[-8:]
     return out
 
@@ -252,7 +274,7 @@ def micro(n: int = 3000) -> dict:
 
     logging.disable(logging.WARNING)
     traffic = make_traffic(200, 2)
-    lines = [row[0] for row in traffic]
+    lines = [row[0].encode() for row in traffic]  # bytes, as the UDP source hands them on
 
     def timed(fn, reps=5) -> float:
         """Median over ``reps`` of µs per item; ``fn`` returns (items, seconds it timed itself) or items."""
@@ -315,7 +337,13 @@ def micro(n: int = 3000) -> dict:
             tr.predict((2 + j) * US)
         return 200, time.perf_counter() - t0
 
-    return {"decode_full_us": timed(full_decode), "decode_rate_limited_us": timed(limited),
+    def python_loop():  # calibration: 10^6 empty loop iterations (µs per iteration; ~0.01-0.02 on an idle x86)
+        t0 = time.perf_counter()
+        for _ in range(1_000_000):
+            pass
+        return 1_000_000, time.perf_counter() - t0
+
+    return {"python_loop_iteration_us": timed(python_loop), "decode_full_us": timed(full_decode), "decode_rate_limited_us": timed(limited),
             "tracker_update_us": timed(tracker_update(reps_full)),
             "tracker_update_position_only_us": timed(tracker_update(reps_pos)),
             "filterpy_predict_update_us": timed(filterpy_update),
@@ -335,21 +363,27 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--no-baseline", action="store_true", help="skip the run without AIS")
     ap.add_argument("--no-micro", action="store_true")
     ap.add_argument("--json", metavar="FILE")
+    ap.add_argument("--profile", metavar="FILE", help="run the flooded daemon under cProfile, stats to FILE")
+    ap.add_argument("--max-tracks", type=int, default=None, help="the method's tracker.max_tracks (default: as is)")
+    ap.add_argument("--ais", default="", help="extra [ais] lines for the daemon, e.g. 'poll_budget_ms = 1.0'")
     args = ap.parse_args(argv)
     out: dict = {"cores": os.cpu_count(), "loadavg_before": os.getloadavg()[0]}
     if not args.no_micro:
         out["micro"] = m = micro()
-        print("per report, µs: " + ", ".join(f"{k[:-3]} {v:.1f}" for k, v in m.items() if k.endswith("_us")))
+        print("per report, µs: " + ", ".join(f"{k[:-3]} {v:.3g}" for k, v in m.items() if k.endswith("_us")))
     runs = []
     if not args.no_baseline:
         runs.append(("baseline (no AIS)", 0.0, 0.0))
     runs.append((f"flood {args.rate:g} reports/s from {args.mmsis} MMSIs, {args.lines_per_datagram} line(s)/datagram"
                  + (f", {args.packed:g} packed 65 kB datagrams/s" if args.packed else ""), args.rate, args.packed))
     for name, rate, packed in runs:
-        s = flood_run(args.duration, rate, args.mmsis, per_datagram=args.lines_per_datagram, packed=packed)
+        s = flood_run(args.duration, rate, args.mmsis, per_datagram=args.lines_per_datagram, packed=packed,
+                      profile=args.profile if rate or packed else None, max_tracks=args.max_tracks,
+                      extra_ais=args.ais.replace(";", "\n"))
         out[name] = s
         print(f"{name}: loop {s['loop_hz']:.1f} Hz over {s['run_s']:.1f} s ({s['ticks']} ticks), overruns "
-              f"{s['overruns']}, max tick {s['max_tick_ms']:.1f} ms, targets {s['targets_last_status']}, sent "
+              f"{s['overruns']}, max tick {s['max_tick_ms']:.1f} ms, daemon CPU {100 * s['daemon_cpu_fraction']:.0f} % "
+              f"of a core, targets {s['targets_last_status']}, sent "
               f"{s['sent_reports']} reports in {s['sent_datagrams']} datagrams + {s['sent_packed']} packed; status "
               f"loop Hz {s['status_loop_hz'][-5:]}")
     out["loadavg_after"] = os.getloadavg()[0]

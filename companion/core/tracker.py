@@ -85,12 +85,12 @@ class Track:
         return p
 
 
-def _cpa_distance(dp: np.ndarray, dv: np.ndarray, horizon_s: float) -> np.ndarray:
-    """Distance at the closest point of approach within [0, horizon_s] for relative positions/velocities (N, 2)."""
-    vv = np.einsum("ij,ij->i", dv, dv)
-    t = np.where(vv > 1e-12, -np.einsum("ij,ij->i", dp, dv) / np.maximum(vv, 1e-12), 0.0)
-    t = np.clip(t, 0.0, horizon_s)
-    return np.hypot(dp[:, 0] + dv[:, 0] * t, dp[:, 1] + dv[:, 1] * t)
+def _cpa_distance(pn, pe, vn, ve, horizon_s: float):
+    """Distance at the closest point of approach within [0, horizon_s] for relative positions (pn, pe) and
+    velocities (vn, ve): arrays of targets, or floats."""
+    vv = vn * vn + ve * ve
+    t = np.clip(-(pn * vn + pe * ve) / np.maximum(vv, 1e-12), 0.0, horizon_s)
+    return np.hypot(pn + vn * t, pe + ve * t)
 
 
 class Tracker:
@@ -110,12 +110,14 @@ class Tracker:
         self._ref = (0.0, 0.0, 0.0, 0.0)  # own n, e, vn, ve for the track cap's ranking
         self._stack_cache: tuple | None = None  # (ids, S (N, 8), t_us (N,)): see _stack
         self._rows: dict[int, int] = {}  # id -> row of the stack
+        self._cap_cache: tuple[int, int, float, float] | None = None  # see _least_dangerous
 
     def __len__(self) -> int:
         return len(self.tracks)
 
     def set_reference(self, n: float, e: float, vn: float = 0.0, ve: float = 0.0) -> None:
-        """Own ship's position and velocity (NED) for ranking targets when the track cap is reached."""
+        """Own ship's position and velocity (NED) for ranking targets when the track cap is reached (the
+        ranking is recomputed when tracks change or a second has passed)."""
         vals = (float(n), float(e), float(vn), float(ve))
         if all(math.isfinite(v) for v in vals):
             self._ref = vals
@@ -159,7 +161,7 @@ class Tracker:
             if len(self.tracks) >= cfg.max_tracks and not self._make_room(rep, vel_known):
                 return self._reject("track_cap")
             self.tracks[tid] = self._new_track(rep, vel_known)
-            self._stack_cache = None
+            self._stack_cache = self._cap_cache = None
         elif self._jumped(tr, rep, t_us):
             held = tr.held
             if held is not None and self._consistent(held.x, held.y, held.t_us, x, y, t_us):
@@ -172,7 +174,7 @@ class Tracker:
                 tr.held = rep
                 self.events.append((t_us, tid, "implausible_jump"))
                 return self._reject("implausible")
-            self._stack_cache = None
+            self._stack_cache = self._cap_cache = None
         else:
             self._update(tr, rep, t_us, x, y, vn, ve, vel_known)
             self._restack(tr)
@@ -238,26 +240,35 @@ class Tracker:
 
     def _make_room(self, rep: TargetReport, vel_known: bool) -> bool:
         """Track cap: evict the least dangerous track if the new target is more dangerous; False = no room."""
-        ids, S, t_tr = self._stack()
         t_us = int(rep.t_us)
-        dt = (t_us - t_tr) / US
+        worst_id, d_worst, r_worst = self._least_dangerous(t_us)
         rn, re_, rvn, rve = self._ref
-        p = np.column_stack((S[:, 0] + dt * S[:, 2] - rn, S[:, 1] + dt * S[:, 3] - re_))
-        v = np.column_stack((S[:, 2] - rvn, S[:, 3] - rve))
-        d = _cpa_distance(p, v, self.cfg.cap_horizon_s)
-        rng = np.hypot(p[:, 0], p[:, 1])
-        new_p = np.array([[float(rep.x) - rn, float(rep.y) - re_]])
-        new_v = np.array([[(float(rep.vn) if vel_known else 0.0) - rvn, (float(rep.ve) if vel_known else 0.0) - rve]])
-        d_new, r_new = float(_cpa_distance(new_p, new_v, self.cfg.cap_horizon_s)[0]), float(np.hypot(*new_p[0]))
-        worst = int(np.lexsort((rng, d))[-1])
-        if (d_new, r_new) >= (float(d[worst]), float(rng[worst])):
+        pn, pe = float(rep.x) - rn, float(rep.y) - re_
+        vn = (float(rep.vn) if vel_known else 0.0) - rvn
+        ve = (float(rep.ve) if vel_known else 0.0) - rve
+        d_new = float(_cpa_distance(pn, pe, vn, ve, self.cfg.cap_horizon_s))
+        if (d_new, math.hypot(pn, pe)) >= (d_worst, r_worst):
             return False
-        gone = int(ids[worst])
-        del self.tracks[gone]
-        self._stack_cache = None
+        del self.tracks[worst_id]
+        self._stack_cache = self._cap_cache = None
         self.rejected["track_cap"] += 1
-        self.events.append((t_us, gone, "track_cap_evicted"))
+        self.events.append((t_us, worst_id, "track_cap_evicted"))
         return True
+
+    def _least_dangerous(self, t_us: int) -> tuple[int, float, float]:
+        """(id, CPA distance, range) of the least dangerous track at ``t_us``; computed over all tracks when
+        tracks came or went or a second of report time has passed, else the last answer."""
+        c = self._cap_cache
+        if c is None or abs(t_us - c[0]) > US:
+            ids, S, t_tr = self._stack()
+            dt = (t_us - t_tr) / US
+            rn, re_, rvn, rve = self._ref
+            pn, pe = S[:, 0] + dt * S[:, 2] - rn, S[:, 1] + dt * S[:, 3] - re_
+            d = _cpa_distance(pn, pe, S[:, 2] - rvn, S[:, 3] - rve, self.cfg.cap_horizon_s)
+            rng = np.hypot(pn, pe)
+            k = int(np.lexsort((rng, d))[-1])
+            c = self._cap_cache = (t_us, int(ids[k]), float(d[k]), float(rng[k]))
+        return c[1], c[2], c[3]
 
     # ------------------------------------------------------------------ prediction
 
@@ -340,7 +351,7 @@ class Tracker:
         for i in gone:
             del self.tracks[i]
         if gone:
-            self._stack_cache = None
+            self._stack_cache = self._cap_cache = None
         return gone
 
     def coasting(self, t_us: int) -> list[int]:

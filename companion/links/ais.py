@@ -16,8 +16,9 @@ static data 5, 19, 24 A/B are kept per MMSI and joined to position reports which
 
 - ``!AIVDO`` (own ship) and the configured own MMSI are dropped (``own_ship_vdo`` / ``own_mmsi``).
 - Per-MMSI rate limit on position reports (``AISConfig.min_report_interval_s``): for a single-sentence
-  message the type and MMSI are read from the first 7 payload characters after the checksum is checked, so a
-  rate-limited report costs ~10 µs instead of a full pyais decode (``rate_limited``).
+  message the type and MMSI are read from the first 7 payload characters, so a rate-limited report costs a
+  few µs instead of a full pyais decode (``rate_limited``; see ``AISDecoder._fast_check`` for the order of
+  checks).
 """
 
 from __future__ import annotations
@@ -123,6 +124,7 @@ class AISDecoder(Counted):
         self.stationary_mps = float(stationary_mps)
         self.rate_limit = MmsiRateLimiter(min_report_interval_us)
         self._pending: dict[tuple, _Pending] = {}
+        self._expired_at: int | None = None  # fragments are expired once per receive time
         self._static: dict[int, StaticData] = {}
 
     @classmethod
@@ -156,14 +158,14 @@ class AISDecoder(Counted):
 
     def feed(self, line: str | bytes, t_rx_us: int) -> list[TargetReport]:
         t_rx_us = int(t_rx_us)
-        if self._pending:
+        if self._pending and t_rx_us != self._expired_at:
             self._expire(t_rx_us)
         try:
-            raw = self._raw(line)
+            raw = line if type(line) is bytes and line[:1] == b"!" and line[-1:] > b" " else self._raw(line)
             early = self._fast_check(raw, t_rx_us)
             if early is not None:  # counted without building an exception: the flood path
-                self.stats[early] += 1
-                if self.stats[early] == 1 or t_rx_us - self._logged.get(early, (0, 0))[0] >= LOG_INTERVAL_US:
+                n = self.stats[early] = self.stats[early] + 1
+                if n == 1 or t_rx_us - self._logged.get(early, (0, 0))[0] >= LOG_INTERVAL_US:
                     self.stats[early] -= 1
                     self._reject(AISDecodeError(early), line, t_rx_us)
                 return []
@@ -176,26 +178,32 @@ class AISDecoder(Counted):
     # -- internals
 
     def _expire(self, t_rx_us: int) -> None:
+        self._expired_at = t_rx_us
         old = [k for k, p in self._pending.items() if t_rx_us - p.t_first_us > self.fragment_timeout_us]
         for k in old:
             del self._pending[k]
             self._reject(AISDecodeError("fragment_timeout", f"incomplete multi-part message {k}"), "", t_rx_us)
 
     def _fast_check(self, raw: bytes, t_rx_us: int) -> str | None:
-        """Single-sentence VDM: checksum, own MMSI and rate limit before the full decode; the reason to drop
-        the line, or None to go on."""
+        """Single-sentence VDM: own MMSI, rate limit and checksum before the full decode; the reason to drop
+        the line, or None to go on. A position report of an MMSI still within its rate-limit interval is
+        dropped before its checksum is computed (an AIS checksum authenticates nothing: anyone can send a
+        valid one); the checksum is checked before a report takes the MMSI's slot."""
         m = _SINGLE_VDM_RE.match(raw)
         if m is None:
             return None
-        if reduce(xor, raw[1:-3], 0) != int(m.group(2), 16):
-            return "bad_checksum"
         head = _sixbit(m.group(1))
         msg_type, mmsi = head >> 36, (head >> 4) & 0x3FFFFFFF
-        if msg_type in _POSITION_TYPES:
+        position = msg_type in _POSITION_TYPES
+        if position:
             if self.own_mmsi is not None and mmsi == self.own_mmsi:
                 return "own_mmsi"
-            if not self.rate_limit.allow(mmsi, t_rx_us):
+            if self.rate_limit.limited(mmsi, t_rx_us):
                 return "rate_limited"
+        if reduce(xor, raw[1:-3], 0) != int(m.group(2), 16):
+            return "bad_checksum"
+        if position:
+            self.rate_limit.allow(mmsi, t_rx_us)
         return None
 
     def _feed(self, raw: bytes, t_rx_us: int) -> TargetReport | None:
@@ -344,12 +352,14 @@ class AISDecoder(Counted):
 class AISLink:
     """A line source plus a decoder, with bounded work per poll: ``poll(t_rx_us) -> list[TargetReport]``.
 
-    Each poll takes what the source has (the UDP source reads at most ``max_bytes_per_poll``; the rest waits
-    in the socket buffer) into a backlog of at most ``max_backlog_lines`` lines (overflow: the oldest lines
-    are dropped, counted ``budget``), then decodes from the backlog until ``max_lines_per_poll`` lines or
-    ``poll_budget_us`` of decode time (``clock``, µs) are used; the rest is carried to the next poll, with
-    its receive time. ``rejected`` is every count by reason: ``nmea.*`` (the line and the link) and ``ais.*``
-    (the decoded message). Closes the source on exit.
+    Per poll (one control tick): the source is read only while fewer than ``max_lines_per_poll`` lines wait
+    (the UDP source reads at most 64 datagrams / ``max_bytes_per_poll``; the rest waits in the socket buffer,
+    whose overflow the kernel drops and the source counts as ``kernel_dropped``) into a backlog of at most
+    ``max_backlog_lines`` lines (overflow: the oldest lines are dropped, counted ``budget``); then lines are
+    decoded from the backlog until ``max_lines_per_poll`` lines are done or ``poll_budget_us`` of wall time
+    (``clock_us``, reading included) is used. The rest is carried to the next poll with its receive time. So
+    one poll costs at most about the budget whatever arrives. ``rejected`` holds every count by reason:
+    ``nmea.*`` (the line and the link) and ``ais.*`` (the decoded message). Closes the source on exit.
     """
 
     def __init__(self, source: LineSource, decoder: AISDecoder, *, max_lines_per_poll: int = 500,
@@ -362,7 +372,8 @@ class AISLink:
         self.max_backlog_lines = int(max_backlog_lines)
         self.clock_us = clock_us or (lambda: time.perf_counter_ns() // 1000)
         self.dropped: Counter = Counter()  # lines the link dropped: 'budget'
-        self._backlog: deque[tuple[int, str]] = deque()
+        self.polls_over_budget = 0  # polls that stopped decoding at the time budget
+        self._backlog: deque[tuple[int, str | bytes]] = deque()
 
     @classmethod
     def from_config(cls, source: LineSource, cfg: AISConfig, origin: Origin | None = None) -> AISLink:
@@ -376,24 +387,27 @@ class AISLink:
 
     def poll(self, t_rx_us: int) -> list[TargetReport]:
         t_rx_us = int(t_rx_us)
-        lines = self.source.poll(t_rx_us)
+        clock = self.clock_us
+        t_end = clock() + self.poll_budget_us
         backlog = self._backlog
-        if lines:
-            over = len(backlog) + len(lines) - self.max_backlog_lines
-            if over > 0:
-                self._drop(over, t_rx_us)
-                n_old = min(over, len(backlog))
-                for _ in range(n_old):
-                    backlog.popleft()
-                lines = lines[over - n_old:]
-            backlog.extend((t_rx_us, line) for line in lines)
+        if len(backlog) < self.max_lines_per_poll:
+            lines = self.source.poll(t_rx_us)
+            if lines:
+                over = len(backlog) + len(lines) - self.max_backlog_lines
+                if over > 0:
+                    self._drop(over, t_rx_us)
+                    n_old = min(over, len(backlog))
+                    for _ in range(n_old):
+                        backlog.popleft()
+                    lines = lines[over - n_old:]
+                backlog.extend((t_rx_us, line) for line in lines)
         out: list[TargetReport] = []
         if not backlog:
             return out
-        feed, clock = self.decoder.feed, self.clock_us
-        t_end = clock() + self.poll_budget_us
+        feed = self.decoder.feed
         for k in range(min(self.max_lines_per_poll, len(backlog))):
-            if k % 8 == 7 and clock() > t_end:
+            if k % 4 == 3 and clock() > t_end:
+                self.polls_over_budget += 1
                 break
             t_line, line = backlog.popleft()
             out.extend(feed(line, t_line))

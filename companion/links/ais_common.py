@@ -245,7 +245,13 @@ class MmsiRateLimiter:
         self._last: dict[int, int] = {}
         self._calls = 0
 
+    def limited(self, mmsi: int, t_rx_us: int) -> bool:
+        """True if a report of ``mmsi`` at ``t_rx_us`` would be refused (nothing is recorded)."""
+        last = self._last.get(mmsi)
+        return last is not None and 0 <= t_rx_us - last < self.min_interval_us
+
     def allow(self, mmsi: int, t_rx_us: int) -> bool:
+        """True (and the report takes the MMSI's slot) unless ``limited``."""
         if self.min_interval_us <= 0:
             return True
         self._calls += 1

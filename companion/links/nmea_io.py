@@ -1,6 +1,6 @@
 """Line sources for NMEA 0183 (AIS): UDP datagrams and serial ports.
 
-A source only moves text: ``poll(t_rx_us) -> list[str]`` returns the complete sentences that have
+A source only moves text: ``poll(t_rx_us) -> list[str | bytes]`` returns the complete sentences that have
 arrived since the last call, without blocking, and never interprets them (``companion.links.ais``
 decodes). Sources are context managers; ``close()`` is idempotent.
 
@@ -10,8 +10,9 @@ decodes). Sources are context managers; ``close()`` is idempotent.
   without pyserial installed raises ``AISLinkError`` saying so. Bytes are buffered across reads until
   a line ends.
 
-Bytes that are not ASCII are passed on as U+FFFD so the decoder counts the line as garbage instead of
-the source guessing what it meant.
+The UDP source hands the lines on as bytes (cheapest for datagrams packed with lines), the serial source
+as text with bytes that are not ASCII as U+FFFD: either way the decoder counts such a line as garbage
+instead of the source guessing what it meant.
 """
 
 from __future__ import annotations
@@ -36,13 +37,19 @@ def split_lines(data: bytes) -> list[str]:
     return [s for s in (part.strip() for part in text.replace("\r", "\n").split("\n")) if s]
 
 
+def split_lines_bytes(data: bytes) -> list[bytes]:
+    """``split_lines`` without decoding: the lines as bytes (the decoder takes bytes and rejects non-ASCII
+    ones as garbage), ~3x cheaper for datagrams packed with lines; whitespace-only lines are dropped."""
+    return [s for s in data.splitlines() if s and not s.isspace()]
+
+
 class LineSource(abc.ABC):
     """A non-blocking source of NMEA lines."""
 
     stats: Counter
 
     @abc.abstractmethod
-    def poll(self, t_rx_us: int) -> list[str]:
+    def poll(self, t_rx_us: int) -> list[str | bytes]:
         """Lines received since the last call (empty when none); never blocks."""
 
     @abc.abstractmethod
@@ -56,21 +63,27 @@ class LineSource(abc.ABC):
         self.close()
 
 
+SO_RXQ_OVFL = getattr(socket, "SO_RXQ_OVFL", 40)  # Linux: the kernel's drop count with every datagram
+
+
 class AISUdpSource(LineSource):
     """Receive NMEA sentences as UDP datagrams on ``host:port`` (port 0 picks a free port: see ``port``).
 
     The socket is bound in the constructor and closed by ``close()`` / leaving the ``with`` block.
     ``poll`` reads at most ``max_datagrams`` datagrams and stops once ``max_bytes`` bytes are read, so that a
-    flood cannot stall the loop: what is left waits in the socket's receive buffer (where the kernel drops
-    what does not fit). Bounding the *decode* work is `companion.links.ais.AISLink`'s job.
+    flood cannot stall the loop: what is left waits in the socket's receive buffer, where the kernel drops
+    what does not fit. Those drops are counted (``stats['kernel_dropped']``, from Linux's ``SO_RXQ_OVFL``
+    where available). Bounding the *decode* work is `companion.links.ais.AISLink`'s job.
     """
 
-    def __init__(self, host: str = "127.0.0.1", port: int = 10110, *, max_datagrams: int = 256,
+    def __init__(self, host: str = "127.0.0.1", port: int = 10110, *, max_datagrams: int = 64,
                  max_bytes: int = 256 * 1024, rcvbuf_bytes: int | None = None) -> None:
         self.stats = Counter()
         self.max_datagrams = int(max_datagrams)
         self.max_bytes = int(max_bytes)
         self._sock: socket.socket | None = None
+        self._ovfl = False
+        self._kernel_drops = 0
         try:
             sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         except OSError as exc:
@@ -85,6 +98,11 @@ class AISUdpSource(LineSource):
         except OSError as exc:
             sock.close()
             raise AISLinkError(f"AIS UDP: cannot bind {host}:{port}: {exc}") from exc
+        try:
+            sock.setsockopt(socket.SOL_SOCKET, SO_RXQ_OVFL, 1)
+            self._ovfl = True
+        except OSError:  # not Linux: kernel drops stay uncounted
+            pass
         self._sock = sock
         self.host, self.port = sock.getsockname()[:2]
 
@@ -92,28 +110,47 @@ class AISUdpSource(LineSource):
     def closed(self) -> bool:
         return self._sock is None
 
-    def poll(self, t_rx_us: int) -> list[str]:
+    def _recv(self) -> bytes:
+        if not self._ovfl:
+            return self._sock.recv(65535)
+        data, anc, _flags, _addr = self._sock.recvmsg(65535, 64)
+        for level, kind, payload in anc:
+            if level == socket.SOL_SOCKET and kind == SO_RXQ_OVFL and len(payload) >= 4:
+                total = int.from_bytes(payload[:4], "little")  # cumulative for the socket
+                if total > self._kernel_drops:
+                    self.stats["kernel_dropped"] += total - self._kernel_drops
+                    self._kernel_drops = total
+        return data
+
+    def poll(self, t_rx_us: int) -> list[bytes]:
         if self._sock is None:
             raise AISLinkError("AIS UDP: poll() on a closed source")
-        lines: list[str] = []
-        nbytes = 0
+        lines: list[bytes] = []
+        nbytes = n_dgrams = 0
+        recv = self._recv
         for _ in range(self.max_datagrams):
             if nbytes >= self.max_bytes:
                 self.stats["byte_cap"] += 1  # not a loss: the rest is read at the next poll
                 break
             try:
-                data = self._sock.recv(65535)
+                data = recv()
             except (BlockingIOError, InterruptedError):
                 break
             except OSError as exc:  # e.g. ICMP errors surfacing on Linux; keep the link alive
                 self.stats["recv_error"] += 1
                 log.debug("AIS UDP: recv error %s", exc)
                 break
-            self.stats["datagrams"] += 1
+            n_dgrams += 1
             nbytes += len(data)
-            lines.extend(split_lines(data))
-        self.stats["lines"] += len(lines)
-        self.stats["bytes"] += nbytes
+            if b"\n" in data or b"\r" in data:
+                lines.extend(split_lines_bytes(data))
+            elif data and not data.isspace():  # one sentence without a line end
+                lines.append(data)
+        if n_dgrams:
+            st = self.stats
+            st["datagrams"] += n_dgrams
+            st["lines"] += len(lines)
+            st["bytes"] += nbytes
         return lines
 
     def close(self) -> None:
