@@ -50,6 +50,7 @@ from companion.links.ais_common import (
     dims_ok,
     hull_centre_offset,
     hull_radius,
+    log,
     make_report,
     velocity_of,
 )
@@ -354,8 +355,9 @@ class AISLink:
 
     Per poll (one control tick): the source is read only while fewer than ``max_lines_per_poll`` lines wait
     (the UDP source reads at most 64 datagrams / ``max_bytes_per_poll``; the rest waits in the socket buffer,
-    whose overflow the kernel drops and the source counts as ``kernel_dropped``) into a backlog of at most
-    ``max_backlog_lines`` lines (overflow: the oldest lines are dropped, counted ``budget``); then lines are
+    whose overflow the kernel drops and the source counts as ``kernel_dropped``), taking at most
+    ``max_lines_per_poll`` lines into a backlog of at most ``max_backlog_lines`` (the lines of those datagrams
+    beyond that are dropped by the source without being split, counted ``budget``); then lines are
     decoded from the backlog until ``max_lines_per_poll`` lines are done or ``poll_budget_us`` of wall time
     (``clock_us``, reading included) is used. The rest is carried to the next poll with its receive time. So
     one poll costs at most about the budget whatever arrives. ``rejected`` holds every count by reason:
@@ -371,7 +373,7 @@ class AISLink:
         self.poll_budget_us = int(poll_budget_us)
         self.max_backlog_lines = int(max_backlog_lines)
         self.clock_us = clock_us or (lambda: time.perf_counter_ns() // 1000)
-        self.dropped: Counter = Counter()  # lines the link dropped: 'budget'
+        self._drop_logged = (0, 0)  # (t_rx_us, dropped count) of the last drop log line
         self.polls_over_budget = 0  # polls that stopped decoding at the time budget
         self._backlog: deque[tuple[int, str | bytes]] = deque()
 
@@ -391,16 +393,11 @@ class AISLink:
         t_end = clock() + self.poll_budget_us
         backlog = self._backlog
         if len(backlog) < self.max_lines_per_poll:
-            lines = self.source.poll(t_rx_us)
+            room = min(self.max_lines_per_poll, self.max_backlog_lines - len(backlog))
+            lines = self.source.poll(t_rx_us, room)
             if lines:
-                over = len(backlog) + len(lines) - self.max_backlog_lines
-                if over > 0:
-                    self._drop(over, t_rx_us)
-                    n_old = min(over, len(backlog))
-                    for _ in range(n_old):
-                        backlog.popleft()
-                    lines = lines[over - n_old:]
                 backlog.extend((t_rx_us, line) for line in lines)
+            self._log_drops(t_rx_us)
         out: list[TargetReport] = []
         if not backlog:
             return out
@@ -413,12 +410,20 @@ class AISLink:
             out.extend(feed(line, t_line))
         return out
 
-    def _drop(self, n: int, t_rx_us: int) -> None:
-        """``n`` lines dropped for the backlog bound: counted ``budget`` (one log line a minute at most)."""
-        self.dropped["budget"] += n
-        self.decoder._reject(AISDecodeError("budget", f"{n} lines over the backlog of {self.max_backlog_lines}"),
-                             "", t_rx_us)
-        self.decoder.stats["budget"] += n - 1  # _reject counted one
+    @property
+    def dropped(self) -> Counter:
+        """Lines dropped for the backlog bound ('budget') and datagrams the kernel dropped ('kernel_dropped')."""
+        st = getattr(self.source, "stats", {})
+        return Counter({k: st[k] for k in ("budget", "kernel_dropped") if st.get(k)})
+
+    def _log_drops(self, t_rx_us: int) -> None:
+        """A WARNING at most once a minute while lines are being dropped."""
+        n = sum(self.dropped.values())
+        t_last, n_last = self._drop_logged
+        if n > n_last and (n_last == 0 or t_rx_us - t_last >= LOG_INTERVAL_US or t_rx_us < t_last):
+            self._drop_logged = (t_rx_us, n)
+            log.warning("AIS NMEA input over its budget: %d lines/datagrams dropped (%s), %d since the last such "
+                        "line; logged at most once a minute", n, dict(self.dropped), n - n_last)
 
     @property
     def stats(self) -> Counter:

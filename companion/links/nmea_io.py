@@ -43,14 +43,21 @@ def split_lines_bytes(data: bytes) -> list[bytes]:
     return [s for s in data.splitlines() if s and not s.isspace()]
 
 
+def _count_lines(data: bytes) -> int:
+    """Lines in ``data`` (CR, LF or CRLF ended; a last one without an end counts), empty ones included."""
+    n = data.count(b"\n") + data.count(b"\r") - data.count(b"\r\n")
+    return n + (0 if data.endswith((b"\n", b"\r")) else 1)
+
+
 class LineSource(abc.ABC):
     """A non-blocking source of NMEA lines."""
 
     stats: Counter
 
     @abc.abstractmethod
-    def poll(self, t_rx_us: int) -> list[str | bytes]:
-        """Lines received since the last call (empty when none); never blocks."""
+    def poll(self, t_rx_us: int, max_lines: int | None = None) -> list[str | bytes]:
+        """Lines received since the last call (empty when none); never blocks. With ``max_lines``, lines
+        beyond it that had to be read are dropped and counted in ``stats['budget']``."""
 
     @abc.abstractmethod
     def close(self) -> None:
@@ -122,11 +129,12 @@ class AISUdpSource(LineSource):
                     self._kernel_drops = total
         return data
 
-    def poll(self, t_rx_us: int) -> list[bytes]:
+    def poll(self, t_rx_us: int, max_lines: int | None = None) -> list[bytes]:
         if self._sock is None:
             raise AISLinkError("AIS UDP: poll() on a closed source")
         lines: list[bytes] = []
-        nbytes = n_dgrams = 0
+        nbytes = n_dgrams = dropped = 0
+        room = 1 << 62 if max_lines is None else max(0, int(max_lines))
         recv = self._recv
         for _ in range(self.max_datagrams):
             if nbytes >= self.max_bytes:
@@ -142,15 +150,33 @@ class AISUdpSource(LineSource):
                 break
             n_dgrams += 1
             nbytes += len(data)
-            if b"\n" in data or b"\r" in data:
-                lines.extend(split_lines_bytes(data))
-            elif data and not data.isspace():  # one sentence without a line end
-                lines.append(data)
+            left = room - len(lines)
+            if b"\n" not in data and b"\r" not in data:  # one sentence without a line end
+                if data and not data.isspace():
+                    if left > 0:
+                        lines.append(data)
+                    else:
+                        dropped += 1
+                continue
+            if left <= 0:  # no room: count the lines without making objects of them
+                dropped += _count_lines(data)
+                continue
+            parts = data.split(b"\n", left)  # at most left + 1 pieces: bounded work per datagram
+            if len(parts) > left:  # beyond the room: counted (empty lines included), not split further
+                rest = parts[-1]
+                dropped += _count_lines(rest)
+                data = data[: len(data) - len(rest)]
+            lines.extend(split_lines_bytes(data))
+        if len(lines) > room:  # CR-separated pieces can split further
+            dropped += len(lines) - room
+            del lines[room:]
         if n_dgrams:
             st = self.stats
             st["datagrams"] += n_dgrams
             st["lines"] += len(lines)
             st["bytes"] += nbytes
+            if dropped:
+                st["budget"] += dropped
         return lines
 
     def close(self) -> None:
@@ -195,7 +221,7 @@ class AISSerialSource(LineSource):
     def closed(self) -> bool:
         return self._port is None
 
-    def poll(self, t_rx_us: int) -> list[str]:
+    def poll(self, t_rx_us: int, max_lines: int | None = None) -> list[str]:
         if self._port is None:
             raise AISLinkError("AIS serial: poll() on a closed source")
         try:
@@ -214,6 +240,9 @@ class AISSerialSource(LineSource):
         if len(self._buf) > MAX_LINE_BYTES:
             self.stats["overlong"] += 1
             self._buf.clear()
+        if max_lines is not None and len(lines) > max_lines:
+            self.stats["budget"] += len(lines) - max(0, max_lines)
+            del lines[max(0, max_lines):]
         self.stats["lines"] += len(lines)
         return lines
 
