@@ -1,6 +1,6 @@
 """Line sources for NMEA 0183 (AIS): UDP datagrams and serial ports.
 
-A source only moves text: ``poll(t_rx_us) -> list[str]`` returns the complete sentences that have
+A source only moves text: ``poll(t_rx_us) -> list[str | bytes]`` returns the complete sentences that have
 arrived since the last call, without blocking, and never interprets them (``companion.links.ais``
 decodes). Sources are context managers; ``close()`` is idempotent.
 
@@ -10,8 +10,9 @@ decodes). Sources are context managers; ``close()`` is idempotent.
   without pyserial installed raises ``AISLinkError`` saying so. Bytes are buffered across reads until
   a line ends.
 
-Bytes that are not ASCII are passed on as U+FFFD so the decoder counts the line as garbage instead of
-the source guessing what it meant.
+The UDP source hands the lines on as bytes (cheapest for datagrams packed with lines), the serial source
+as text with bytes that are not ASCII as U+FFFD: either way the decoder counts such a line as garbage
+instead of the source guessing what it meant.
 """
 
 from __future__ import annotations
@@ -36,14 +37,27 @@ def split_lines(data: bytes) -> list[str]:
     return [s for s in (part.strip() for part in text.replace("\r", "\n").split("\n")) if s]
 
 
+def split_lines_bytes(data: bytes) -> list[bytes]:
+    """``split_lines`` without decoding: the lines as bytes (the decoder takes bytes and rejects non-ASCII
+    ones as garbage), ~3x cheaper for datagrams packed with lines; whitespace-only lines are dropped."""
+    return [s for s in data.splitlines() if s and not s.isspace()]
+
+
+def _count_lines(data: bytes) -> int:
+    """Lines in ``data`` (CR, LF or CRLF ended; a last one without an end counts), empty ones included."""
+    n = data.count(b"\n") + data.count(b"\r") - data.count(b"\r\n")
+    return n + (0 if data.endswith((b"\n", b"\r")) else 1)
+
+
 class LineSource(abc.ABC):
     """A non-blocking source of NMEA lines."""
 
     stats: Counter
 
     @abc.abstractmethod
-    def poll(self, t_rx_us: int) -> list[str]:
-        """Lines received since the last call (empty when none); never blocks."""
+    def poll(self, t_rx_us: int, max_lines: int | None = None) -> list[str | bytes]:
+        """Lines received since the last call (empty when none); never blocks. With ``max_lines``, lines
+        beyond it that had to be read are dropped and counted in ``stats['budget']``."""
 
     @abc.abstractmethod
     def close(self) -> None:
@@ -56,18 +70,27 @@ class LineSource(abc.ABC):
         self.close()
 
 
+SO_RXQ_OVFL = getattr(socket, "SO_RXQ_OVFL", 40)  # Linux: the kernel's drop count with every datagram
+
+
 class AISUdpSource(LineSource):
     """Receive NMEA sentences as UDP datagrams on ``host:port`` (port 0 picks a free port: see ``port``).
 
     The socket is bound in the constructor and closed by ``close()`` / leaving the ``with`` block.
-    ``poll`` reads at most ``max_datagrams`` datagrams per call so that a flood cannot stall the loop.
+    ``poll`` reads at most ``max_datagrams`` datagrams and stops once ``max_bytes`` bytes are read, so that a
+    flood cannot stall the loop: what is left waits in the socket's receive buffer, where the kernel drops
+    what does not fit. Those drops are counted (``stats['kernel_dropped']``, from Linux's ``SO_RXQ_OVFL``
+    where available). Bounding the *decode* work is `companion.links.ais.AISLink`'s job.
     """
 
-    def __init__(self, host: str = "127.0.0.1", port: int = 10110, *, max_datagrams: int = 256,
-                 rcvbuf_bytes: int | None = None) -> None:
+    def __init__(self, host: str = "127.0.0.1", port: int = 10110, *, max_datagrams: int = 64,
+                 max_bytes: int = 256 * 1024, rcvbuf_bytes: int | None = None) -> None:
         self.stats = Counter()
         self.max_datagrams = int(max_datagrams)
+        self.max_bytes = int(max_bytes)
         self._sock: socket.socket | None = None
+        self._ovfl = False
+        self._kernel_drops = 0
         try:
             sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         except OSError as exc:
@@ -82,6 +105,11 @@ class AISUdpSource(LineSource):
         except OSError as exc:
             sock.close()
             raise AISLinkError(f"AIS UDP: cannot bind {host}:{port}: {exc}") from exc
+        try:
+            sock.setsockopt(socket.SOL_SOCKET, SO_RXQ_OVFL, 1)
+            self._ovfl = True
+        except OSError:  # not Linux: kernel drops stay uncounted
+            pass
         self._sock = sock
         self.host, self.port = sock.getsockname()[:2]
 
@@ -89,22 +117,66 @@ class AISUdpSource(LineSource):
     def closed(self) -> bool:
         return self._sock is None
 
-    def poll(self, t_rx_us: int) -> list[str]:
+    def _recv(self) -> bytes:
+        if not self._ovfl:
+            return self._sock.recv(65535)
+        data, anc, _flags, _addr = self._sock.recvmsg(65535, 64)
+        for level, kind, payload in anc:
+            if level == socket.SOL_SOCKET and kind == SO_RXQ_OVFL and len(payload) >= 4:
+                total = int.from_bytes(payload[:4], "little")  # cumulative for the socket
+                if total > self._kernel_drops:
+                    self.stats["kernel_dropped"] += total - self._kernel_drops
+                    self._kernel_drops = total
+        return data
+
+    def poll(self, t_rx_us: int, max_lines: int | None = None) -> list[bytes]:
         if self._sock is None:
             raise AISLinkError("AIS UDP: poll() on a closed source")
-        lines: list[str] = []
+        lines: list[bytes] = []
+        nbytes = n_dgrams = dropped = 0
+        room = 1 << 62 if max_lines is None else max(0, int(max_lines))
+        recv = self._recv
         for _ in range(self.max_datagrams):
+            if nbytes >= self.max_bytes:
+                self.stats["byte_cap"] += 1  # not a loss: the rest is read at the next poll
+                break
             try:
-                data = self._sock.recv(65535)
+                data = recv()
             except (BlockingIOError, InterruptedError):
                 break
             except OSError as exc:  # e.g. ICMP errors surfacing on Linux; keep the link alive
                 self.stats["recv_error"] += 1
                 log.debug("AIS UDP: recv error %s", exc)
                 break
-            self.stats["datagrams"] += 1
-            lines.extend(split_lines(data))
-        self.stats["lines"] += len(lines)
+            n_dgrams += 1
+            nbytes += len(data)
+            left = room - len(lines)
+            if b"\n" not in data and b"\r" not in data:  # one sentence without a line end
+                if data and not data.isspace():
+                    if left > 0:
+                        lines.append(data)
+                    else:
+                        dropped += 1
+                continue
+            if left <= 0:  # no room: count the lines without making objects of them
+                dropped += _count_lines(data)
+                continue
+            parts = data.split(b"\n", left)  # at most left + 1 pieces: bounded work per datagram
+            if len(parts) > left:  # beyond the room: counted (empty lines included), not split further
+                rest = parts[-1]
+                dropped += _count_lines(rest)
+                data = data[: len(data) - len(rest)]
+            lines.extend(split_lines_bytes(data))
+        if len(lines) > room:  # CR-separated pieces can split further
+            dropped += len(lines) - room
+            del lines[room:]
+        if n_dgrams:
+            st = self.stats
+            st["datagrams"] += n_dgrams
+            st["lines"] += len(lines)
+            st["bytes"] += nbytes
+            if dropped:
+                st["budget"] += dropped
         return lines
 
     def close(self) -> None:
@@ -149,7 +221,7 @@ class AISSerialSource(LineSource):
     def closed(self) -> bool:
         return self._port is None
 
-    def poll(self, t_rx_us: int) -> list[str]:
+    def poll(self, t_rx_us: int, max_lines: int | None = None) -> list[str]:
         if self._port is None:
             raise AISLinkError("AIS serial: poll() on a closed source")
         try:
@@ -168,6 +240,9 @@ class AISSerialSource(LineSource):
         if len(self._buf) > MAX_LINE_BYTES:
             self.stats["overlong"] += 1
             self._buf.clear()
+        if max_lines is not None and len(lines) > max_lines:
+            self.stats["budget"] += len(lines) - max(0, max_lines)
+            del lines[max(0, max_lines):]
         self.stats["lines"] += len(lines)
         return lines
 
