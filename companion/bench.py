@@ -6,7 +6,6 @@ all placed within reach κ·(U_max + |v_o|) so that none is pruned.
 
 from __future__ import annotations
 
-import argparse
 import importlib
 import json
 import math
@@ -79,11 +78,13 @@ def _control(ticks: int) -> dict:
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="companion bench", description="Time the avoidance core.")
+    from companion.cliargs import ArgParser, nonneg_int, positive_int
+
+    ap = ArgParser(prog="companion bench", description="Time the avoidance core.")
     ap.add_argument("--json", action="store_true", help="print one JSON object")
-    ap.add_argument("--ticks", type=int, default=200, help="timed calls per size")
-    ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--sizes", type=int, nargs="*", default=list(CORE_SIZES))
+    ap.add_argument("--ticks", type=positive_int, default=200, help="timed calls per size")
+    ap.add_argument("--seed", type=nonneg_int, default=0)
+    ap.add_argument("--sizes", type=positive_int, nargs="*", default=list(CORE_SIZES))
     args = ap.parse_args(argv)
     rows = [bench_avoidance(n, ticks=args.ticks if n < 1000 else max(1, args.ticks // 4), seed=args.seed) for n in args.sizes]
     out = {"core": rows, "control": _control(args.ticks)}

@@ -1,10 +1,14 @@
-"""`companion` command line: run | sim | bench | profile."""
+"""`companion` command line: run | sim | bench | table2 | fuzz.
+
+Every bad argument, configuration or environment (file, port, device) ends a command with one line on
+stderr and exit code 2, never a traceback (`companion.cliargs`)."""
 
 from __future__ import annotations
 
 import argparse
 import sys
 
+from companion.cliargs import ArgParser, fail, os_error_text
 from companion.config import ConfigError
 
 
@@ -42,7 +46,7 @@ COMMANDS = {
 
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
-    parser = argparse.ArgumentParser(
+    parser = ArgParser(
         prog="companion",
         description="usv-companion: AIS + COLREGS collision avoidance (TVO) and SPAE control for small USVs.",
         epilog="Run 'companion COMMAND --help' for the options of a command.",
@@ -56,8 +60,9 @@ def main(argv: list[str] | None = None) -> int:
     try:
         return COMMANDS[args.command][0](args, rest)
     except ConfigError as exc:
-        print(f"companion {args.command}: configuration error: {exc}", file=sys.stderr)
-        return 2
+        return fail(f"companion {args.command}", f"configuration error: {exc}")
+    except OSError as exc:  # a file, port or device that cannot be opened
+        return fail(f"companion {args.command}", os_error_text(exc))
     except KeyboardInterrupt:
         return 130
 

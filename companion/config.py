@@ -382,14 +382,22 @@ def _convert(key: str, tp: Any, value: Any, meta: dict) -> Any:
 
 
 def read_toml(path: str | Path) -> dict:
+    """The parsed TOML file; every failure (missing, a directory, unreadable, not UTF-8, not TOML) is a
+    one-line ConfigError that starts with the path."""
     path = Path(path)
     try:
         with path.open("rb") as fh:
             return tomllib.load(fh)
     except FileNotFoundError:
         raise ConfigError(f"{path}: no such file") from None
+    except IsADirectoryError:
+        raise ConfigError(f"{path}: is a directory, not a TOML file") from None
+    except UnicodeDecodeError as exc:
+        raise ConfigError(f"{path}: not UTF-8 text (byte {exc.start}: {exc.reason})") from None
     except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"{path}: not valid TOML: {exc}") from None
+        raise ConfigError(f"{path}: not valid TOML: {' '.join(str(exc).split())}") from None
+    except OSError as exc:
+        raise ConfigError(f"{path}: cannot read: {exc.strerror or exc}") from None
 
 
 def resolve(name_or_path: str | Path, subdir: str = "") -> Path:
@@ -400,12 +408,18 @@ def resolve(name_or_path: str | Path, subdir: str = "") -> Path:
     return CONFIG_DIR / subdir / f"{name_or_path}.toml"
 
 
+def _in_file(path: Path, exc: ConfigError) -> ConfigError:
+    """``exc`` with the file named once at the front."""
+    msg = str(exc)
+    return type(exc)(msg if msg.startswith(str(path)) else f"{path}: {msg}")
+
+
 def load_method(name_or_path: str | Path = "default") -> MethodConfig:
     path = resolve(name_or_path)
     try:
         return build(MethodConfig, read_toml(path))
     except ConfigError as exc:
-        raise ConfigError(f"{path}: {exc}") from None
+        raise _in_file(path, exc) from None
 
 
 def load_boat(name_or_path: str | Path) -> BoatProfile:
@@ -413,4 +427,4 @@ def load_boat(name_or_path: str | Path) -> BoatProfile:
     try:
         return build(BoatProfile, read_toml(path))
     except ConfigError as exc:
-        raise ConfigError(f"{path}: {exc}") from None
+        raise _in_file(path, exc) from None

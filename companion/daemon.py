@@ -40,13 +40,14 @@ import time
 from collections.abc import Callable
 from typing import Any
 
+from companion.cliargs import ArgParser, fail, os_error_text, positive_float
 from companion.config import ConfigError, load_boat, load_method
 from companion.core import jit
 from companion.core.geometry import wrap_angle
 from companion.core.pipeline import Pipeline
 from companion.core.tracker import Tracker
 from companion.core.types import US, Diagnostics, ThrusterCommand
-from companion.daemon_config import DaemonConfig, load_daemon_config
+from companion.daemon_config import DaemonConfig, check_environment, load_daemon_config
 from companion.daemon_io import (
     AutopilotStatus,
     LateInputs,
@@ -381,12 +382,13 @@ class Daemon:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(prog="companion run", description="the companion daemon: MAVLink autopilot + AIS "
-                                 "-> TVO collision avoidance -> setpoints")
+    ap = ArgParser(prog="companion run", description="the companion daemon: MAVLink autopilot + AIS "
+                   "-> TVO collision avoidance -> setpoints")
     ap.add_argument("--config", required=True, help="daemon config TOML (see config/rover.toml)")
-    ap.add_argument("--time-scale", type=float, default=1.0,
+    ap.add_argument("--time-scale", type=positive_float, default=1.0,
                     help="run the daemon clock K times faster than real time (match `sitl vehicle --speedup K`)")
-    ap.add_argument("--duration", type=float, default=None, help="stop after this many seconds of daemon time")
+    ap.add_argument("--duration", type=positive_float, default=None,
+                    help="stop after this many seconds of daemon time")
     ap.add_argument("--log-level", default=None, choices=("DEBUG", "INFO", "WARNING", "ERROR"),
                     help="override status.log_level")
     ap.add_argument("--check", action="store_true", help="check the configuration and exit")
@@ -397,22 +399,34 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """``companion run``: 0 after an orderly exit; 2 (one line on stderr) for a bad argument, configuration or
+    environment (file, port, device) found before or while starting; 3 when the autopilot link fails
+    (no heartbeat, refused, lost); 1 for an internal failure (logged with its traceback)."""
+    prog = "companion run"
     args = build_parser().parse_args(argv)
     try:
         cfg = load_daemon_config(args.config)
         load_method(cfg.method)
         load_boat(cfg.boat)
     except ConfigError as exc:
-        print(f"companion run: configuration error: {exc}", file=sys.stderr)
-        return 2
+        return fail(prog, f"configuration error: {exc}")
+    try:  # what the links will open: ports that must bind, hosts that must resolve, a device that must exist
+        check_environment(cfg)
+    except ConfigError as exc:
+        return fail(prog, f"{args.config}: {exc}")
     if args.check:
         print(f"companion run: {args.config}: ok (output {cfg.output.mode}, takeover {cfg.takeover.mode})")
         return 0
-    if args.time_scale <= 0:
-        print("companion run: --time-scale must be > 0", file=sys.stderr)
-        return 2
     logging.basicConfig(level=getattr(logging, args.log_level or cfg.status.log_level),
                         format="%(asctime)s %(levelname)s %(name)s: %(message)s", stream=sys.stderr)
+    try:  # the output files first: a bad path is an argument error, before anything is connected
+        decisions_fh = open(args.decisions, "w") if args.decisions else None  # noqa: SIM115 - DecisionLog's
+        if decisions_fh is not None:
+            decisions_fh.close()
+        if args.stats:
+            open(args.stats, "a").close()
+    except OSError as exc:
+        return fail(prog, os_error_text(exc))
     daemon = Daemon(cfg, time_scale=args.time_scale)
 
     def on_signal(signum, frame):
@@ -426,14 +440,21 @@ def main(argv: list[str] | None = None) -> int:
         daemon.taps.append(decisions)
     failure = False
     rc = 0
+    started = False
     try:
         daemon.start()
+        started = True
         daemon.run(args.duration)
     except (MavlinkError, OutputError, ConfigError) as exc:
         log.error("%s", exc)
         print(f"companion run: {exc}", file=sys.stderr)
         daemon.exit_reason = str(exc)
         failure, rc = True, 3
+    except OSError as exc:  # a port taken since the check, a serial device unplugged, a host that does not resolve
+        msg = f"{'run' if started else 'start'}: {os_error_text(exc)}"
+        daemon.exit_reason = msg
+        failure, rc = True, 2
+        fail(prog, msg)
     except Exception as exc:
         log.exception("daemon failed")
         daemon.exit_reason = f"{type(exc).__name__}: {exc}"

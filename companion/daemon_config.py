@@ -28,11 +28,18 @@ from companion.config import ConfigError, _p, build, read_toml
 from companion.core.pipeline import MODES as PIPELINE_MODES
 from companion.failsafe import FailsafeConfig, OperatorConfig, TakeoverConfig
 from companion.links.ais import AISConfig
+from companion.links.endpoints import (
+    EndpointError,
+    check_endpoint,
+    check_host_syntax,
+    check_listen_port,
+    parse_endpoint,
+)
 from companion.links.mavlink import MavlinkConfig
 from companion.links.mavlink_out import OutputConfig
 
 __all__ = ["AISSources", "AnnounceConfig", "DaemonConfig", "OriginConfig", "RouteConfig", "StartConfig",
-           "StatusConfig", "load_daemon_config"]
+           "StatusConfig", "check_environment", "load_daemon_config"]
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -162,6 +169,19 @@ def daemon_config_from_dict(data: dict[str, Any], path: Path | None = None) -> D
     origin = build(OriginConfig, _table(data, "origin"), "origin.") if "origin" in data else None
     status = build(StatusConfig, _table(data, "status"), "status.")
 
+    # connection strings and hosts (form only; check_environment does the I/O)
+    try:
+        parse_endpoint(mavlink.connection)
+    except EndpointError as exc:
+        raise ConfigError(f"mavlink.connection: {exc}") from None
+    if ais.source == "udp":
+        try:
+            check_host_syntax(ais.udp_host)
+        except EndpointError as exc:
+            raise ConfigError(f"ais.udp_host: {exc}") from None
+    elif sources.nmea and not ais.serial_device:
+        raise ConfigError("ais.serial_device: required when ais.source = 'serial'")
+
     # cross-field rules
     for i, wp in enumerate(route.waypoints):
         if len(wp) != 2:
@@ -212,3 +232,22 @@ def load_daemon_config(path: str | Path) -> DaemonConfig:
     except ConfigError as exc:
         msg = str(exc)
         raise ConfigError(msg if msg.startswith(str(path)) else f"{path}: {msg}") from None
+
+
+def check_environment(cfg: DaemonConfig) -> None:
+    """What the daemon's links will open, checked now (I/O; ``companion run --check`` and before a run):
+    the MAVLink host resolves, a listening MAVLink port (udpin / tcpin) and the AIS UDP port can be bound
+    (`companion.links.endpoints.check_listen_port`: no SO_REUSEADDR, released at once), serial devices
+    exist. Raises `EndpointError` (a ConfigError) naming the key."""
+    ep = parse_endpoint(cfg.mavlink.connection)
+    check_endpoint(ep, "mavlink.connection")
+    if not cfg.ais_sources.nmea:
+        return
+    ais = cfg.ais
+    if ais.source == "serial":
+        if "://" not in ais.serial_device and not Path(ais.serial_device).exists():
+            raise EndpointError(f"ais.serial_device: serial device {ais.serial_device} does not exist")
+        return
+    if ep.protocol == "udp" and ep.listens and ais.udp_port == ep.port:
+        raise EndpointError(f"ais.udp_port: UDP port {ais.udp_port} is also mavlink.connection's")
+    check_listen_port("udp", ais.udp_host, ais.udp_port, "ais.udp_port")

@@ -6,11 +6,12 @@ import argparse
 import sys
 from pathlib import Path
 
+from companion.cliargs import ArgParser, fail, nonneg_int, positive_float, positive_int
 from companion.core.pipeline import MODES
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(
+    p = ArgParser(
         prog="companion sim",
         description="Run a scenario (config/scenarios/NAME.toml or a path) with an avoidance method, print the "
         "encounter table and a summary, optionally write JSON metrics and plots.",
@@ -21,14 +22,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("scenario", nargs="?", help="scenario name (see --list) or path to a scenario TOML")
     p.add_argument("--method", choices=MODES, default="tvo",
                    help="tvo: the paper's method; vo: plain truncated VO; vo-colregs: VO with a hard COLREGS filter")
-    p.add_argument("--runs", type=int, default=1, help="repeat with seeds S..S+N-1 and sum (default 1)")
-    p.add_argument("--seed", type=int, default=None, help="first seed (default: the scenario's)")
-    p.add_argument("--duration", type=float, default=None, help="override the scenario duration, s")
+    p.add_argument("--runs", type=positive_int, default=1, help="repeat with seeds S..S+N-1 and sum (default 1)")
+    p.add_argument("--seed", type=nonneg_int, default=None, help="first seed (default: the scenario's)")
+    p.add_argument("--duration", type=positive_float, default=None, help="override the scenario duration, s")
     p.add_argument("--json", metavar="FILE", help="write metrics as JSON ('-' for stdout)")
     p.add_argument("--plot", metavar="FILE.png", help="write the trajectory chart (and FILE_timeseries.png)")
     p.add_argument("--over-mavlink", action="store_true",
                    help="run as two processes (sitl vehicle + companion daemon) over UDP on 127.0.0.1")
-    p.add_argument("--speedup", type=float, default=6.0,
+    p.add_argument("--speedup", type=positive_float, default=6.0,
                    help="with --over-mavlink: run the vehicle and the daemon's clock K times faster (default 6)")
     p.add_argument("--output-mode", choices=("rc_override", "guided_velocity", "attitude_target"),
                    default="rc_override", help="with --over-mavlink: how the daemon drives the boat")
@@ -47,17 +48,11 @@ def main(argv: list[str] | None = None) -> int:
             print(f"{name:32s} {sc.description.splitlines()[0] if sc.description else ''}")
         return 0
     if not args.scenario:
-        build_parser().print_usage(sys.stderr)
-        print("companion sim: error: a SCENARIO is required (see --list)", file=sys.stderr)
-        return 2
-    if args.runs < 1:
-        print("companion sim: error: --runs must be >= 1", file=sys.stderr)
-        return 2
+        return fail("companion sim", "a SCENARIO is required (see --list)")
     try:
         scenario = load_scenario(args.scenario)
     except ScenarioError as exc:
-        print(f"companion sim: {exc}", file=sys.stderr)
-        return 2
+        return fail("companion sim", exc)
 
     from companion.analysis import report
     from companion.analysis.metrics import evaluate, sum_metrics

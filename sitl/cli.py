@@ -1,14 +1,19 @@
-"""`sitl` console script: `sitl vehicle ...` (a MAVLink boat, sitl/vehicle.py) and `sitl profile NAME`."""
+"""`sitl` console script: `sitl vehicle ...` (a MAVLink boat, sitl/vehicle.py) and `sitl profile NAME`.
+
+Errors (bad argument, scenario or boat file, a port that cannot be opened) are one line on stderr and exit
+code 2 (`companion.cliargs`)."""
 
 from __future__ import annotations
 
-import argparse
 import sys
+
+from companion.cliargs import ArgParser, fail, os_error_text
+from companion.config import ConfigError
 
 
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
-    ap = argparse.ArgumentParser(prog="sitl", description="usv-companion software-in-the-loop tools")
+    ap = ArgParser(prog="sitl", description="usv-companion software-in-the-loop tools")
     sub = ap.add_subparsers(dest="command", required=True)
     from .vehicle import add_arguments
 
@@ -16,20 +21,26 @@ def main(argv: list[str] | None = None) -> int:
     add_arguments(pv)
     sub.add_parser("profile", help="measure a boat profile by simulation (sitl profile NAME --help)",
                    add_help=False)
-    if argv and argv[0] == "profile":
-        try:
+    prog = f"sitl {argv[0]}" if argv and argv[0] in ("vehicle", "profile") else "sitl"
+    try:
+        if argv and argv[0] == "profile":
             from .profile import main as profile_main
-        except ImportError as exc:
-            print(f"sitl profile: not available ({exc})", file=sys.stderr)
-            return 2
-        return int(profile_main(argv[1:]) or 0)
-    args = ap.parse_args(argv)
-    if args.command == "vehicle":
+
+            return int(profile_main(argv[1:]) or 0)
+        args = ap.parse_args(argv)
+        from companion.links.endpoints import check_endpoint, parse_endpoint
+
+        for url in args.out or ():  # a listening port another process holds: one line naming it, before the world
+            check_endpoint(parse_endpoint(url), f"--out {url}")
         from .vehicle import run_vehicle
 
         return run_vehicle(args)
-    ap.error(f"unknown command {args.command}")  # pragma: no cover
-    return 2
+    except ConfigError as exc:  # a scenario / boat file (ScenarioError is a ConfigError)
+        return fail(prog, exc)
+    except OSError as exc:  # a port, device or output file that cannot be opened
+        return fail(prog, os_error_text(exc))
+    except KeyboardInterrupt:
+        return 130
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -14,7 +14,6 @@ The profile's ``limits`` are meant to be set from these numbers (see the comment
 
 from __future__ import annotations
 
-import argparse
 import math
 
 from companion.config import BoatProfile, load_boat
@@ -111,9 +110,11 @@ def format_report(rep: dict) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="sitl profile", description="Measure a boat profile by simulation.")
+    from companion.cliargs import ArgParser, positive_float
+
+    ap = ArgParser(prog="sitl profile", description="Measure a boat profile by simulation.")
     ap.add_argument("profile", help="profile name (config/boats/NAME.toml) or path")
-    ap.add_argument("--seconds", type=float, default=60.0, help="length of each manoeuvre, s")
+    ap.add_argument("--seconds", type=positive_float, default=60.0, help="length of each manoeuvre, s")
     args = ap.parse_args(argv)
     print(format_report(profile_report(load_boat(args.profile), args.seconds)))
     return 0

@@ -22,6 +22,18 @@ import sys
 import time
 from collections.abc import Sequence
 
+from companion.cliargs import (
+    endpoint_arg,
+    finite_float,
+    host_port,
+    latitude_deg,
+    longitude_deg,
+    nonneg_float,
+    nonneg_int,
+    positive_float,
+    rc_assignment,
+)
+
 from .vehicle_mavlink import VehicleServer, client_hint  # noqa: F401 - re-exported
 from .vehicle_world import BoatWorld, ScenarioWorld, VesselState, World, ais_interval, parse_vessel  # noqa: F401
 
@@ -37,7 +49,7 @@ def build_world(args) -> World:
                              traffic_method=args.traffic_method)
     from companion.config import load_boat
 
-    vessels = [parse_vessel(s) for s in (args.vessel or [])]
+    vessels = list(args.vessel or [])  # parsed by vessel_arg
     return BoatWorld(load_boat(args.boat), (args.lat, args.lon, args.alt), math.radians(args.heading), vessels)
 
 
@@ -48,23 +60,23 @@ def add_arguments(ap) -> None:
                          "mission; else the built-in world below")
     ap.add_argument("--traffic-method", default="tvo", choices=("tvo", "vo", "vo-colregs"),
                     help="scenario: avoidance method of the active traffic vessels (default tvo)")
-    ap.add_argument("--seed", type=int, default=None, help="scenario: random seed (default: the scenario's)")
-    ap.add_argument("--lat", type=float, default=59.9, help="origin latitude of the local frame, deg")
-    ap.add_argument("--lon", type=float, default=10.7, help="origin longitude of the local frame, deg")
-    ap.add_argument("--alt", type=float, default=0.0, help="origin height, m")
+    ap.add_argument("--seed", type=nonneg_int, default=None, help="scenario: random seed (default: the scenario's)")
+    ap.add_argument("--lat", type=latitude_deg, default=59.9, help="origin latitude of the local frame, deg")
+    ap.add_argument("--lon", type=longitude_deg, default=10.7, help="origin longitude of the local frame, deg")
+    ap.add_argument("--alt", type=finite_float, default=0.0, help="origin height, m")
     ap.add_argument("--boat", default="otter", help="built-in world: boat profile name or path (default otter)")
-    ap.add_argument("--heading", type=float, default=0.0, help="built-in world: initial heading, deg")
-    ap.add_argument("--vessel", action="append", metavar="MMSI:N:E:COURSE_DEG:SPEED[:NAME]",
+    ap.add_argument("--heading", type=finite_float, default=0.0, help="built-in world: initial heading, deg")
+    ap.add_argument("--vessel", action="append", type=vessel_arg, metavar="MMSI:N:E:COURSE_DEG:SPEED[:NAME]",
                     help="built-in world: a constant-velocity AIS vessel (repeatable)")
-    ap.add_argument("--out", action="append", metavar="URL",
+    ap.add_argument("--out", action="append", type=endpoint_arg, metavar="URL",
                     help="pymavlink endpoint, repeatable: udpout:HOST:PORT (default udpout:127.0.0.1:14550 "
                          "and udpout:127.0.0.1:14551), udpin:HOST:PORT, tcpin:HOST:PORT")
-    ap.add_argument("--ais-udp", action="append", metavar="HOST:PORT",
+    ap.add_argument("--ais-udp", action="append", type=host_port, metavar="HOST:PORT",
                     help="send traffic as NMEA !AIVDM over UDP to HOST:PORT (repeatable)")
-    ap.add_argument("--speedup", type=float, default=1.0, help="run K times faster than real time")
-    ap.add_argument("--dt", type=float, default=None,
+    ap.add_argument("--speedup", type=positive_float, default=1.0, help="run K times faster than real time")
+    ap.add_argument("--dt", type=positive_float, default=None,
                     help="simulation step, s (default: the scenario's dt_s, else 0.02)")
-    ap.add_argument("--duration", type=float, default=None,
+    ap.add_argument("--duration", type=nonneg_float, default=None,
                     help="stop after this many seconds of world time (simulated)")
     ap.add_argument("--start-when-driven", action="store_true",
                     help="hold the world at its initial state until the vehicle is armed and driven (RC override, "
@@ -73,27 +85,36 @@ def add_arguments(ap) -> None:
                     help="scenario: write the true own ship and traffic as JSON lines every log_dt_s of world time")
     ap.add_argument("--legacy-firmware", action="store_true",
                     help="behave like Rover <= 4.6 without SET_MESSAGE_INTERVAL: SYSID_MYGCS, REQUEST_DATA_STREAM only")
-    ap.add_argument("--rc", action="append", metavar="CH=PWM",
+    ap.add_argument("--rc", action="append", type=rc_assignment, metavar="CH=PWM",
                     help="simulated RC receiver: channel CH reads PWM µs (e.g. an operator switch), repeatable")
-    ap.add_argument("--print-state", type=float, default=0.0, metavar="SECONDS",
+    ap.add_argument("--print-state", type=nonneg_float, default=0.0, metavar="SECONDS",
                     help="print the true state as a JSON line every SECONDS of simulated time")
 
 
-def run_vehicle(args) -> int:
-    def addr(s: str) -> tuple[str, int]:
-        host, _, port = s.rpartition(":")
-        return host or "127.0.0.1", int(port)
+def vessel_arg(spec: str) -> VesselState:
+    """argparse type of ``--vessel``: `parse_vessel` with its problem as a one-line argument error."""
+    import argparse
 
+    try:
+        parts = spec.split(":")
+        if len(parts) in (5, 6) and not all(math.isfinite(float(x)) for x in parts[1:5]):
+            raise ValueError("NORTH, EAST, COURSE_DEG and SPEED must be finite")
+        return parse_vessel(spec)
+    except ValueError as exc:
+        msg = str(exc)
+        raise argparse.ArgumentTypeError(msg if spec in msg else f"{spec!r}: {msg}") from None
+
+
+def run_vehicle(args) -> int:
     world = build_world(args)
     dt = args.dt if args.dt is not None else (world.scenario.dt_s if isinstance(world, ScenarioWorld) else 0.02)
     server = VehicleServer(world, args.out or ["udpout:127.0.0.1:14550", "udpout:127.0.0.1:14551"],
                            speedup=args.speedup, dt=dt, legacy=args.legacy_firmware,
-                           ais_udp=[addr(s) for s in (args.ais_udp or [])], print_state_s=args.print_state,
+                           ais_udp=list(args.ais_udp or []), print_state_s=args.print_state,
                            wait_driven=args.start_when_driven, record=args.record)
 
-    for spec in args.rc or []:
-        ch, _, pwm = spec.partition("=")
-        server.ap.radio[int(ch)] = int(pwm)
+    for ch, pwm in args.rc or []:  # parsed by rc_assignment
+        server.ap.radio[ch] = pwm
 
     def on_signal(signum, frame):
         server.stop()

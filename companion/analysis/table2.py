@@ -118,12 +118,14 @@ def format_result(res: dict) -> str:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="companion table2", description=__doc__.split("\n\n")[0])
-    p.add_argument("--encounters", type=int, default=100, help="at least this many encounters per method (100)")
-    p.add_argument("--seed", type=int, default=0, help="first seed (0)")
+    from companion.cliargs import ArgParser, nonneg_int, positive_float, positive_int
+
+    p = ArgParser(prog="companion table2", description=__doc__.split("\n\n")[0])
+    p.add_argument("--encounters", type=positive_int, default=100, help="at least this many encounters per method (100)")
+    p.add_argument("--seed", type=nonneg_int, default=0, help="first seed (0)")
     p.add_argument("--json", metavar="FILE", help="write the totals as JSON ('-' for stdout)")
-    p.add_argument("--jobs", type=int, default=1, help="worker processes (1)")
-    p.add_argument("--duration", type=float, default=RUN_DURATION_S,
+    p.add_argument("--jobs", type=positive_int, default=1, help="worker processes (1)")
+    p.add_argument("--duration", type=positive_float, default=RUN_DURATION_S,
                    help=f"simulated seconds per run ({RUN_DURATION_S:.0f}: long runs, distinct encounters)")
     p.add_argument("--methods", default=",".join(METHODS), help="comma-separated subset of " + ",".join(METHODS))
     p.add_argument("--quiet", action="store_true", help="no per-run lines")
@@ -134,9 +136,10 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     methods = tuple(m.strip() for m in args.methods.split(",") if m.strip())
     bad = [m for m in methods if m not in METHODS]
-    if bad or not methods or args.encounters < 1:
-        print(f"table2: bad --methods {bad} or --encounters {args.encounters}", file=sys.stderr)
-        return 2
+    if bad or not methods:
+        from companion.cliargs import fail
+
+        return fail("companion table2", f"argument --methods: {', '.join(bad) or 'none'} not in {', '.join(METHODS)}")
     res = run_table2(args.encounters, args.seed, methods=methods, duration_s=args.duration, jobs=max(1, args.jobs),
                      log=None if args.quiet else (lambda s: print(s, file=sys.stderr, flush=True)))
     print(format_result(res))
