@@ -30,6 +30,12 @@ def _cmd_table2(args: argparse.Namespace, rest: list[str]) -> int:
     return table2.main(rest)
 
 
+def _cmd_fuzz(args: argparse.Namespace, rest: list[str]) -> int:
+    from companion import fuzz
+
+    return fuzz.main(rest)
+
+
 def _cmd_run(args: argparse.Namespace, rest: list[str]) -> int:
     from companion import daemon
 
@@ -41,6 +47,7 @@ COMMANDS = {
     "sim": (_cmd_sim, "run a scenario in lockstep (or over MAVLink) and report encounters"),
     "bench": (_cmd_bench, "time avoidance and control ticks"),
     "table2": (_cmd_table2, "the paper's Table 2: star scenario, all three methods, N encounters"),
+    "fuzz": (_cmd_fuzz, "fuzz the daemon's inputs (MAVLink, AIS NMEA, config, scenario loaders) in-process"),
 }
 
 
