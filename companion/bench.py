@@ -13,7 +13,6 @@ What is timed is what runs:
 
 from __future__ import annotations
 
-import argparse
 import importlib
 import json
 import math
@@ -133,11 +132,13 @@ def _control(ticks: int) -> dict:
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="companion bench", description="Time the avoidance decision and control.")
+    from companion.cliargs import ArgParser, nonneg_int, positive_int
+
+    ap = ArgParser(prog="companion bench", description="Time the avoidance decision and control.")
     ap.add_argument("--json", action="store_true", help="print one JSON object")
-    ap.add_argument("--ticks", type=int, default=200, help="timed decisions per size and scene kind")
-    ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--sizes", type=int, nargs="*", default=list(CORE_SIZES))
+    ap.add_argument("--ticks", type=positive_int, default=200, help="timed decisions per size and scene kind")
+    ap.add_argument("--seed", type=nonneg_int, default=0)
+    ap.add_argument("--sizes", type=positive_int, nargs="*", default=list(CORE_SIZES))
     args = ap.parse_args(argv)
     rows = []
     for n in args.sizes:

@@ -1,10 +1,14 @@
-"""`companion` command line: run | sim | bench | profile."""
+"""`companion` command line: run | sim | bench | table2 | fuzz.
+
+Every bad argument, configuration or environment (file, port, device) ends a command with one line on
+stderr and exit code 2, never a traceback (`companion.cliargs`)."""
 
 from __future__ import annotations
 
 import argparse
 import sys
 
+from companion.cliargs import ArgParser, fail, os_error_text
 from companion.config import ConfigError
 
 
@@ -26,6 +30,12 @@ def _cmd_table2(args: argparse.Namespace, rest: list[str]) -> int:
     return table2.main(rest)
 
 
+def _cmd_fuzz(args: argparse.Namespace, rest: list[str]) -> int:
+    from companion import fuzz
+
+    return fuzz.main(rest)
+
+
 def _cmd_run(args: argparse.Namespace, rest: list[str]) -> int:
     from companion import daemon
 
@@ -37,12 +47,13 @@ COMMANDS = {
     "sim": (_cmd_sim, "run a scenario in lockstep (or over MAVLink) and report encounters"),
     "bench": (_cmd_bench, "time avoidance and control ticks"),
     "table2": (_cmd_table2, "the paper's Table 2: star scenario, all three methods, N encounters"),
+    "fuzz": (_cmd_fuzz, "fuzz the daemon's inputs (MAVLink, AIS NMEA, config, scenario loaders) in-process"),
 }
 
 
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
-    parser = argparse.ArgumentParser(
+    parser = ArgParser(
         prog="companion",
         description="usv-companion: AIS + COLREGS collision avoidance (TVO) and SPAE control for small USVs.",
         epilog="Run 'companion COMMAND --help' for the options of a command.",
@@ -56,8 +67,9 @@ def main(argv: list[str] | None = None) -> int:
     try:
         return COMMANDS[args.command][0](args, rest)
     except ConfigError as exc:
-        print(f"companion {args.command}: configuration error: {exc}", file=sys.stderr)
-        return 2
+        return fail(f"companion {args.command}", f"configuration error: {exc}")
+    except OSError as exc:  # a file, port or device that cannot be opened
+        return fail(f"companion {args.command}", os_error_text(exc))
     except KeyboardInterrupt:
         return 130
 

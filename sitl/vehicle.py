@@ -22,6 +22,18 @@ import sys
 import time
 from collections.abc import Sequence
 
+from companion.cliargs import (
+    endpoint_arg,
+    finite_float,
+    host_port,
+    latitude_deg,
+    longitude_deg,
+    nonneg_float,
+    nonneg_int,
+    positive_float,
+    rc_assignment,
+)
+
 from .vehicle_mavlink import VehicleServer, client_hint  # noqa: F401 - re-exported
 from .vehicle_world import BoatWorld, ScenarioWorld, VesselState, World, ais_interval, parse_vessel  # noqa: F401
 
@@ -37,7 +49,7 @@ def build_world(args) -> World:
                              traffic_method=args.traffic_method)
     from companion.config import load_boat
 
-    vessels = [parse_vessel(s) for s in (args.vessel or [])]
+    vessels = list(args.vessel or [])  # parsed by vessel_arg
     return BoatWorld(load_boat(args.boat), (args.lat, args.lon, args.alt), math.radians(args.heading), vessels)
 
 
@@ -48,23 +60,23 @@ def add_arguments(ap) -> None:
                          "mission; else the built-in world below")
     ap.add_argument("--traffic-method", default="tvo", choices=("tvo", "vo", "vo-colregs"),
                     help="scenario: avoidance method of the active traffic vessels (default tvo)")
-    ap.add_argument("--seed", type=int, default=None, help="scenario: random seed (default: the scenario's)")
-    ap.add_argument("--lat", type=float, default=59.9, help="origin latitude of the local frame, deg")
-    ap.add_argument("--lon", type=float, default=10.7, help="origin longitude of the local frame, deg")
-    ap.add_argument("--alt", type=float, default=0.0, help="origin height, m")
+    ap.add_argument("--seed", type=nonneg_int, default=None, help="scenario: random seed (default: the scenario's)")
+    ap.add_argument("--lat", type=latitude_deg, default=59.9, help="origin latitude of the local frame, deg")
+    ap.add_argument("--lon", type=longitude_deg, default=10.7, help="origin longitude of the local frame, deg")
+    ap.add_argument("--alt", type=finite_float, default=0.0, help="origin height, m")
     ap.add_argument("--boat", default="otter", help="built-in world: boat profile name or path (default otter)")
-    ap.add_argument("--heading", type=float, default=0.0, help="built-in world: initial heading, deg")
-    ap.add_argument("--vessel", action="append", metavar="MMSI:N:E:COURSE_DEG:SPEED[:NAME]",
+    ap.add_argument("--heading", type=finite_float, default=0.0, help="built-in world: initial heading, deg")
+    ap.add_argument("--vessel", action="append", type=vessel_arg, metavar="MMSI:N:E:COURSE_DEG:SPEED[:NAME]",
                     help="built-in world: a constant-velocity AIS vessel (repeatable)")
-    ap.add_argument("--out", action="append", metavar="URL",
+    ap.add_argument("--out", action="append", type=endpoint_arg, metavar="URL",
                     help="pymavlink endpoint, repeatable: udpout:HOST:PORT (default udpout:127.0.0.1:14550 "
                          "and udpout:127.0.0.1:14551), udpin:HOST:PORT, tcpin:HOST:PORT")
-    ap.add_argument("--ais-udp", action="append", metavar="HOST:PORT",
+    ap.add_argument("--ais-udp", action="append", type=host_port, metavar="HOST:PORT",
                     help="send traffic as NMEA !AIVDM over UDP to HOST:PORT (repeatable)")
-    ap.add_argument("--speedup", type=float, default=1.0, help="run K times faster than real time")
-    ap.add_argument("--dt", type=float, default=None,
+    ap.add_argument("--speedup", type=positive_float, default=1.0, help="run K times faster than real time")
+    ap.add_argument("--dt", type=positive_float, default=None,
                     help="simulation step, s (default: the scenario's dt_s, else 0.02)")
-    ap.add_argument("--duration", type=float, default=None,
+    ap.add_argument("--duration", type=nonneg_float, default=None,
                     help="stop after this many seconds of world time (simulated)")
     ap.add_argument("--start-when-driven", action="store_true",
                     help="hold the world at its initial state until the vehicle is armed and driven (RC override, "
@@ -73,18 +85,18 @@ def add_arguments(ap) -> None:
                     help="scenario: write the true own ship and traffic as JSON lines every log_dt_s of world time")
     ap.add_argument("--legacy-firmware", action="store_true",
                     help="behave like Rover <= 4.6 without SET_MESSAGE_INTERVAL: SYSID_MYGCS, REQUEST_DATA_STREAM only")
-    ap.add_argument("--rc", action="append", metavar="CH=PWM",
+    ap.add_argument("--rc", action="append", type=rc_assignment, metavar="CH=PWM",
                     help="simulated RC receiver: channel CH reads PWM µs (e.g. an operator switch), repeatable")
-    ap.add_argument("--ekf-ready-after", type=float, default=0.0, metavar="S",
+    ap.add_argument("--ekf-ready-after", type=nonneg_float, default=0.0, metavar="S",
                     help="the simulated EKF has a position only from S s of vehicle time (see sitl/vehicle_modes.py)")
-    ap.add_argument("--ekf-origin-after", type=float, default=None, metavar="S",
+    ap.add_argument("--ekf-origin-after", type=nonneg_float, default=None, metavar="S",
                     help="the EKF origin / home is set at S s (default: with --ekf-ready-after); before it arming is "
                          "refused, between the two Rover arms and then goes to its EKF failsafe")
     ap.add_argument("--ekf-lost", action="append", metavar="T:DURATION",
                     help="the EKF loses its position estimate for DURATION s from T s (repeatable)")
     ap.add_argument("--param", action="append", metavar="NAME=VALUE",
                     help="set an autopilot parameter at start (e.g. FS_GCS_ENABLE=1, MODE_CH=5), repeatable")
-    ap.add_argument("--print-state", type=float, default=0.0, metavar="SECONDS",
+    ap.add_argument("--print-state", type=nonneg_float, default=0.0, metavar="SECONDS",
                     help="print the true state as a JSON line every SECONDS of simulated time")
     ap.add_argument("--signing-key", metavar="FILE",
                     help="MAVLink2 signing with the 32-byte key in FILE (raw or 64 hex characters, mode 0600): "
@@ -97,11 +109,21 @@ def add_arguments(ap) -> None:
                          "any sysid (ArduPilot's factory default). RC overrides: GCS sysid only, always")
 
 
-def run_vehicle(args) -> int:
-    def addr(s: str) -> tuple[str, int]:
-        host, _, port = s.rpartition(":")
-        return host or "127.0.0.1", int(port)
+def vessel_arg(spec: str) -> VesselState:
+    """argparse type of ``--vessel``: `parse_vessel` with its problem as a one-line argument error."""
+    import argparse
 
+    try:
+        parts = spec.split(":")
+        if len(parts) in (5, 6) and not all(math.isfinite(float(x)) for x in parts[1:5]):
+            raise ValueError("NORTH, EAST, COURSE_DEG and SPEED must be finite")
+        return parse_vessel(spec)
+    except ValueError as exc:
+        msg = str(exc)
+        raise argparse.ArgumentTypeError(msg if spec in msg else f"{spec!r}: {msg}") from None
+
+
+def run_vehicle(args) -> int:
     key = None
     if args.signing_key:
         from companion.links.mavlink_signing import SigningKeyError, load_signing_key
@@ -115,7 +137,7 @@ def run_vehicle(args) -> int:
     dt = args.dt if args.dt is not None else (world.scenario.dt_s if isinstance(world, ScenarioWorld) else 0.02)
     server = VehicleServer(world, args.out or ["udpout:127.0.0.1:14550", "udpout:127.0.0.1:14551"],
                            speedup=args.speedup, dt=dt, legacy=args.legacy_firmware,
-                           ais_udp=[addr(s) for s in (args.ais_udp or [])], print_state_s=args.print_state,
+                           ais_udp=list(args.ais_udp or []), print_state_s=args.print_state,
                            wait_driven=args.start_when_driven, record=args.record, signing_key=key,
                            signing_link_id=args.signing_link_id, sysid_enforce=bool(args.sysid_enforce))
 
@@ -123,15 +145,24 @@ def run_vehicle(args) -> int:
 
     ready = max(0.0, args.ekf_ready_after)
     origin = ready if args.ekf_origin_after is None else max(0.0, args.ekf_origin_after)
-    server.ap.ekf = EkfModel(origin, ready, tuple(parse_ekf_lost(s) for s in (args.ekf_lost or [])))
+    try:
+        lost = tuple(parse_ekf_lost(s) for s in (args.ekf_lost or []))
+    except ValueError as exc:
+        print(f"sitl vehicle: {exc}", file=sys.stderr)
+        return 2
+    server.ap.ekf = EkfModel(origin, ready, lost)
     for spec in args.param or []:
         name, _, value = spec.partition("=")
         if name not in server.ap.params:
-            raise ValueError(f"--param {spec!r}: unknown parameter {name!r}")
-        server.ap.params[name] = float(value)
-    for spec in args.rc or []:
-        ch, _, pwm = spec.partition("=")
-        server.ap.radio[int(ch)] = int(pwm)
+            print(f"sitl vehicle: --param {spec!r}: unknown parameter {name!r}", file=sys.stderr)
+            return 2
+        try:
+            server.ap.params[name] = float(value)
+        except ValueError:
+            print(f"sitl vehicle: --param {spec!r}: {value!r} is not a number", file=sys.stderr)
+            return 2
+    for ch, pwm in args.rc or []:  # parsed by rc_assignment
+        server.ap.radio[ch] = pwm
 
     def on_signal(signum, frame):
         server.stop()
