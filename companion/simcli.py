@@ -28,8 +28,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--plot", metavar="FILE.png", help="write the trajectory chart (and FILE_timeseries.png)")
     p.add_argument("--over-mavlink", action="store_true",
                    help="run as two processes (sitl vehicle + companion daemon) over UDP on 127.0.0.1")
-    p.add_argument("--speedup", type=float, default=6.0,
-                   help="with --over-mavlink: run the vehicle and the daemon's clock K times faster (default 6)")
+    p.add_argument("--speedup", type=float, default=None,
+                   help="with --over-mavlink: run the vehicle and the daemon's clock K times faster (default: the "
+                   "largest this machine sustains now, measured at start; a run that did not keep its rates is "
+                   "reported INVALID, exit 4)")
     p.add_argument("--output-mode", choices=("rc_override", "guided_velocity", "attitude_target"),
                    default="rc_override", help="with --over-mavlink: how the daemon drives the boat")
     p.add_argument("--quiet", action="store_true", help="no encounter table, summary only")
@@ -66,9 +68,39 @@ def main(argv: list[str] | None = None) -> int:
     seed0 = scenario.seed if args.seed is None else args.seed
     runs = []
     logs = []
+    calibrated = None
+    if args.over_mavlink and args.speedup is None:
+        from sitl.calibrate import calibrate
+
+        calibrated = calibrate(scenario, args.method)
+        args.speedup = calibrated.speedup
+        print(f"over MAVLink at {calibrated.line()}", flush=True)
     for k in range(args.runs):
         seed = seed0 + k
-        log = _run_one(scenario, args, seed)
+        try:
+            log = _run_one(scenario, args, seed)
+            validity = log.extra.get("validity")
+        except RuntimeError as exc:  # sitl.mavlink_run.OverMavlinkError: a process failed (its output is in it)
+            if not args.over_mavlink:
+                raise
+            validity = getattr(exc, "validity", None)  # set when the run had lost its rates before it failed
+            if validity is None:
+                print(f"companion sim: over MAVLink: {exc}", file=sys.stderr)
+                return 3
+            print(f"companion sim: over MAVLink: {str(exc).splitlines()[0]}", file=sys.stderr)
+        if validity is not None:
+            print(report.validity_text(validity))
+            if not validity["valid"]:
+                suggest = None
+                if calibrated is None:  # the user's speed-up: say what this machine sustains now
+                    from sitl.calibrate import calibrate
+
+                    suggest = calibrate(scenario, args.method).speedup
+                print(report.invalid_advice(validity, suggest=suggest))
+                if args.json:
+                    report.write_json(args.json, report.invalid_json(scenario.name, args.method, seed, validity,
+                                                                     calibrated))
+                return 4
         m = evaluate(log, method_cfg)
         runs.append(m)
         logs.append(log)
@@ -87,6 +119,10 @@ def main(argv: list[str] | None = None) -> int:
     out["sim_time_s"] = sum(r.sim_time_s for r in runs)
     out["collisions"] = total["collisions"]
     out["violations"] = total["violations"]
+    out["valid"] = True  # lockstep runs are by construction; over MAVLink only runs that kept their rates get here
+    vals = [lg.extra["validity"] for lg in logs] if args.over_mavlink else None
+    out["validity"] = vals[0] if vals and len(vals) == 1 else vals
+    out["calibration"] = calibrated.to_dict() if calibrated is not None else None
     if args.json:
         report.write_json(args.json, out)
     if args.plot:

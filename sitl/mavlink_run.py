@@ -15,7 +15,9 @@ setpoints (``output_mode``, rc_override by default). Both processes run ``K`` ti
   scenario's sensor rates. ``--decisions decisions.jsonl`` records its decisions on the vehicle's clock.
 - The RunLog: the vehicle's true trajectories (own ship and traffic) on the scenario's log period, the
   daemon's decisions (guidance, v_R as ψ_c/u_c, μ per target, boxed-in, goal) held from one decision to the
-  next, the vehicle's thruster commands. ``extra`` has the daemon's loop numbers. The run ends at the
+  next, the vehicle's thruster commands. ``extra`` has the daemon's loop numbers (``daemon``), the vehicle's
+  step pacing (``vehicle``) and whether the run was valid (``validity``, sitl/run_validity.py: both processes
+  kept their rates at this speed-up; an invalid run's metrics are artefacts of the load). The run ends at the
   scenario's duration or shortly after the daemon reports the goal (the log is cut at the goal, as
   lockstep stops there).
 """
@@ -41,6 +43,7 @@ from companion.core import jit
 from companion.core.geometry import ned_to_geodetic
 from companion.core.pipeline import MODES
 
+from .run_validity import assess
 from .truth_log import read_jsonl, read_truth
 from .vehicle import free_udp_port
 
@@ -48,16 +51,36 @@ ORIGIN = (59.9, 10.7, 0.0)
 
 
 class OverMavlinkError(RuntimeError):
-    """One of the two processes failed or the run did not finish in time (the message has their output)."""
+    """One of the two processes failed or the run did not finish in time (the message has their output).
+
+    ``validity``: when the daemon failed in a run that had already lost its rates (a speed-up the machine
+    does not sustain: its timeouts run on its clock), the run's validity (sitl/run_validity.py), else None."""
+
+    def __init__(self, message: str, validity: dict | None = None):
+        super().__init__(message)
+        self.validity = validity
 
 
 def _finite_rate(hz: float, default: float) -> float:
     return float(min(hz, 100.0)) if math.isfinite(hz) and hz > 0 else default
 
 
+def setpoint_rate_hz(scenario, output_mode: str) -> float:
+    """rc_override: every control tick's command, as lockstep applies it (the SPAE's slew limit and estimates
+    assume each tick's command is the one applied); guided_velocity / attitude_target: 50 Hz."""
+    if output_mode == "rc_override":
+        return 1.0 / scenario.own_method_config().control.dt_s
+    return 50.0
+
+
 def daemon_config_text(scenario, method: str, mavlink_port: int, *, output_mode: str = "rc_override",
-                       origin: tuple[float, float, float] = ORIGIN, setpoint_hz: float = 50.0) -> str:
-    """The `companion run` configuration for ``scenario`` against a vehicle sending to ``mavlink_port``."""
+                       origin: tuple[float, float, float] = ORIGIN, setpoint_hz: float | None = None,
+                       speedup: float = 1.0) -> str:
+    """The `companion run` configuration for ``scenario`` against a vehicle sending to ``mavlink_port``
+    (``setpoint_hz`` None: `setpoint_rate_hz`)."""
+    if setpoint_hz is None:
+        setpoint_hz = setpoint_rate_hz(scenario, output_mode)
+    mode_timeout_s = max(10.0, 2.0 * float(speedup))
     route = scenario.make_route()
     wps = [ned_to_geodetic(float(n), float(e), origin) for n, e in route.waypoints]
     wps_toml = ", ".join(f"[{float(lat)!r}, {float(lon)!r}]" for lat, lon in wps)
@@ -105,7 +128,7 @@ action = "none"
 [start]
 set_mode = true
 arm = true
-mode_timeout_s = 10.0
+mode_timeout_s = {mode_timeout_s!r}  # daemon time: at least 2 s of wall at any speed-up
 
 [announce]
 named_value_hz = 1.0
@@ -197,23 +220,28 @@ def _run(scenario, method, seed, duration, speedup, output_mode, origin, work: P
     jit.warm_up()  # compile the avoidance kernels here if the cache is cold: not in both children at once
     port = free_udp_port()
     truth_path, dec_path, stats_path = work / "truth.jsonl", work / "decisions.jsonl", work / "daemon_stats.json"
+    vstats_path = work / "vehicle_stats.json"
     cfg_path = work / "daemon.toml"
-    cfg_path.write_text(daemon_config_text(scenario, method, port, output_mode=output_mode, origin=origin))
+    setpoint_hz = setpoint_rate_hz(scenario, output_mode)
+    cfg_path.write_text(daemon_config_text(scenario, method, port, output_mode=output_mode, origin=origin,
+                                           setpoint_hz=setpoint_hz, speedup=speedup))
     vehicle = _Proc([sys.executable, "-m", "sitl.cli", "vehicle", "--scenario", str(scenario.source), "--seed",
                      str(seed), "--lat", repr(origin[0]), "--lon", repr(origin[1]), "--alt", repr(origin[2]),
                      "--out", f"udpout:127.0.0.1:{port}", "--speedup", repr(float(speedup)), "--duration",
                      repr(duration), "--start-when-driven", "--record", str(truth_path), "--traffic-method",
-                     method], "vehicle")
+                     method, "--stats", str(vstats_path)], "vehicle")
     daemon = _Proc([sys.executable, "-m", "companion.cli", "run", "--config", str(cfg_path), "--time-scale",
                     repr(float(speedup)), "--decisions", str(dec_path), "--stats", str(stats_path)], "daemon")
     goal_seen = None
+    daemon_failed = None
     try:
         deadline = time.monotonic() + timeout_s
         next_check = 0.0
         while vehicle.p.poll() is None:
             if daemon.p.poll() is not None:
-                raise OverMavlinkError(f"the daemon exited ({daemon.p.returncode}) before the run ended\n"
-                                       f"{daemon.tail()}\n{vehicle.tail(10)}")
+                daemon_failed = (f"the daemon exited ({daemon.p.returncode}) before the run ended\n"
+                                 f"{daemon.tail()}\n{vehicle.tail(10)}")
+                break
             if time.monotonic() > deadline:
                 raise OverMavlinkError(f"no end within {timeout_s:.0f} s wall\n{daemon.tail()}\n{vehicle.tail(10)}")
             now = time.monotonic()
@@ -234,6 +262,9 @@ def _run(scenario, method, seed, duration, speedup, output_mode, origin, work: P
         daemon.stop()
         for proc in (vehicle, daemon):
             (work / f"{proc.name}.log").write_text("\n".join(proc.lines) + "\n")
+    control_dt_s = scenario.own_method_config().control.dt_s
+    if daemon_failed is not None:
+        raise OverMavlinkError(daemon_failed, _failed_run_validity(work, control_dt_s, setpoint_hz, speedup))
     if vehicle.p.returncode not in (0, -signal.SIGTERM):
         raise OverMavlinkError(f"the vehicle failed ({vehicle.p.returncode})\n{vehicle.tail()}")
     try:
@@ -242,11 +273,58 @@ def _run(scenario, method, seed, duration, speedup, output_mode, origin, work: P
         raise OverMavlinkError(f"{exc}\n{daemon.tail()}\n{vehicle.tail()}") from None
     decisions = read_jsonl(dec_path)
     stats = json.loads(stats_path.read_text()) if stats_path.exists() else {}
+    vstats = json.loads(vstats_path.read_text()) if vstats_path.exists() else {}
     log = runlog_from_records(scenario, method, seed, header, t0_ap, rows, decisions,
                               wall_time_s=time.perf_counter() - wall0, stop_at_goal=stop_at_goal)
+    validity = assess(stats, vstats, decisions, control_dt_s=control_dt_s, setpoint_hz=setpoint_hz, t0_ap=t0_ap)
+    validity["speedup"] = speedup
     log.extra.update({"over_mavlink": True, "speedup": speedup, "output_mode": output_mode, "daemon": stats,
+                      "vehicle": vstats, "validity": validity,
                       "daemon_exit": next((ln for ln in daemon.lines if "companion: exit" in ln), ""),
                       "daemon_failsafes": sum("-> failsafe:" in ln for ln in daemon.lines)})
+    return log
+
+
+def _read_json(path: Path) -> dict:
+    try:
+        return json.loads(path.read_text())
+    except (OSError, ValueError):
+        return {}
+
+
+def _failed_run_validity(work: Path, control_dt_s: float, setpoint_hz: float, speedup: float) -> dict | None:
+    """The validity of a run whose daemon failed, if its rates had already failed (else None: a real failure)."""
+    v = assess(_read_json(work / "daemon_stats.json"), _read_json(work / "vehicle_stats.json"),
+               read_jsonl(work / "decisions.jsonl"), control_dt_s=control_dt_s, setpoint_hz=setpoint_hz)
+    if v["valid"]:
+        return None
+    v["speedup"] = speedup
+    v["checks"].append({"name": "daemon ran to the end", "value": math.nan, "limit": 0.0, "op": "==",
+                        "unit": "", "ok": False})
+    return v
+
+
+def run_until_valid(scenario, method: str = "tvo", *, speedup: float | None = None, attempts: int = 3,
+                    **kw) -> RunLog:
+    """``run_over_mavlink`` at ``speedup`` (None: `sitl.calibrate.calibrate` now), again at half the speed-up
+    after an invalid run (the machine got busier), at most ``attempts`` runs, not below the calibration's
+    minimum. Returns the last run's log, valid or not (``extra["validity"]``); ``extra["attempts"]`` lists
+    ``[speedup, valid]`` per run and ``extra["calibration"]`` the calibration."""
+    from .calibrate import MIN_SPEEDUP, calibrate
+
+    cal = None
+    if speedup is None:
+        cal = calibrate(scenario, method)
+        speedup = cal.speedup
+    tried: list[list] = []
+    while True:
+        log = run_over_mavlink(scenario, method, speedup=speedup, **kw)
+        tried.append([speedup, bool(log.extra["validity"]["valid"])])
+        if tried[-1][1] or len(tried) >= attempts or speedup <= MIN_SPEEDUP:
+            break
+        speedup = max(MIN_SPEEDUP, speedup / 2.0)
+    log.extra["attempts"] = tried
+    log.extra["calibration"] = cal.to_dict() if cal is not None else None
     return log
 
 

@@ -75,6 +75,8 @@ def add_arguments(ap) -> None:
                     help="behave like Rover <= 4.6 without SET_MESSAGE_INTERVAL: SYSID_MYGCS, REQUEST_DATA_STREAM only")
     ap.add_argument("--rc", action="append", metavar="CH=PWM",
                     help="simulated RC receiver: channel CH reads PWM µs (e.g. an operator switch), repeatable")
+    ap.add_argument("--stats", metavar="FILE",
+                    help="write the step pacing (sim rate, late steps, lag p99/max; sitl/pacing.py) as JSON at exit")
     ap.add_argument("--print-state", type=float, default=0.0, metavar="SECONDS",
                     help="print the true state as a JSON line every SECONDS of simulated time")
 
@@ -107,6 +109,9 @@ def run_vehicle(args) -> int:
         server.run(args.duration)
     finally:
         server.close()
+        if args.stats:
+            with open(args.stats, "w") as f:
+                json.dump(server.pacing.to_dict(), f, indent=1)
     print(f"sitl vehicle: stopped at t = {server.t:.2f} s (world {server.world_time:.2f} s); longest step "
           f"{server.max_step_wall * 1000:.1f} ms wall, fell behind {server.lagging} times", file=sys.stderr, flush=True)
     return 0

@@ -22,6 +22,7 @@ from pymavlink import mavutil  # noqa: E402
 from companion.core.geometry import ned_to_geodetic  # noqa: E402
 
 from . import vehicle_modes as vm  # noqa: E402
+from .pacing import PacingStats  # noqa: E402
 from .vehicle_handlers import DEFAULT_INTERVAL_S, STREAMED, InboundHandlers, _Endpoint, _Upload  # noqa: E402
 from .vehicle_modes import MissionItem, RoverAutopilot  # noqa: E402
 from .vehicle_world import VesselState, World  # noqa: E402
@@ -87,6 +88,7 @@ class VehicleServer(InboundHandlers):
         self._stop = False
         self.lagging = 0  # times the loop fell > 0.5 s behind the wall clock
         self.max_step_wall = 0.0  # s: the longest step() in run()
+        self.pacing = PacingStats(self.dt, self.speedup)  # run()'s step rate from the world's start (--stats)
         self.boot_wall = time.monotonic()
         self.counts: dict[str, int] = {}
         self.wait_driven = bool(wait_driven)
@@ -171,10 +173,17 @@ class VehicleServer(InboundHandlers):
                     print(f"sitl vehicle: cannot keep up with speedup {self.speedup:g} at t = {self.t:.1f} s; "
                           "running slower", file=sys.stderr, flush=True)
                 self.lagging += 1
+                self.pacing.resyncs += 1
                 wall0, n0 = now, n
             w = time.monotonic()
             self.step()
-            self.max_step_wall = max(self.max_step_wall, time.monotonic() - w)
+            step_wall = time.monotonic() - w
+            self.max_step_wall = max(self.max_step_wall, step_wall)
+            if self.started:
+                if self.pacing.wall0 is None:
+                    self.pacing.start(now, self.world_time)
+                else:
+                    self.pacing.step(now, self.world_time, (now - due) * self.speedup, step_wall)
             n += 1
 
     # ------------------------------------------------------------------ stepping
@@ -301,12 +310,21 @@ class VehicleServer(InboundHandlers):
         for ep in self.endpoints:
             self._send_message(ep, mid)
 
+    def _lat_lon_e7(self, x: float, y: float) -> tuple[int, int]:
+        """lat, lon in 1e-7 deg of local (x, y), for the messages that carry them: ned_to_geodetic (pymap3d) costs
+        ~1-2 ms, and was computed for every message sent (ATTITUDE at 50 Hz, heartbeats...), which made the
+        vehicle's step cost ~1.4 ms and the vehicle the first to fall behind at a speed-up; the sensor's
+        position is held between samples, so the last result is kept for the same (x, y)."""
+        key = (x, y)
+        if getattr(self, "_ll_key", None) != key:
+            lat, lon = ned_to_geodetic(x, y, self.world.origin)
+            self._ll_key, self._ll = key, (int(round(float(lat) * 1e7)), int(round(float(lon) * 1e7)))
+        return self._ll
+
     def _send_message(self, ep: _Endpoint, mid: int) -> bool:
         ap = self.ap
         s = self._meas if self._meas is not None else self.world.truth()  # what the "EKF" reports
-        lat, lon = ned_to_geodetic(s.x, s.y, self.world.origin)
         alt_mm = int(round(self.world.origin[2] * 1000))
-        lat_i, lon_i = int(round(float(lat) * 1e7)), int(round(float(lon) * 1e7))
         hdg_cd = int(round(math.degrees(s.psi) * 100)) % 36000
         sog = math.hypot(s.vn, s.ve)
         if mid == mav.MAVLINK_MSG_ID_HEARTBEAT:
@@ -323,12 +341,14 @@ class VehicleServer(InboundHandlers):
             self._send(ep, "heartbeat", mav.MAV_TYPE_SURFACE_BOAT, mav.MAV_AUTOPILOT_ARDUPILOTMEGA, base, ap.mode,
                        status)
         elif mid == mav.MAVLINK_MSG_ID_GLOBAL_POSITION_INT:
+            lat_i, lon_i = self._lat_lon_e7(s.x, s.y)
             self._send(ep, "global_position_int", self.boot_ms, lat_i, lon_i, alt_mm, 0,
                        int(round(s.vn * 100)), int(round(s.ve * 100)), 0, hdg_cd)
         elif mid == mav.MAVLINK_MSG_ID_ATTITUDE:
             self._send(ep, "attitude", self.boot_ms, 0.0, 0.0, s.psi, 0.0, 0.0, s.r)
         elif mid == mav.MAVLINK_MSG_ID_GPS_RAW_INT:
             cog = int(round(math.degrees(math.atan2(s.ve, s.vn)) * 100)) % 36000 if sog > 0.05 else 65535
+            lat_i, lon_i = self._lat_lon_e7(s.x, s.y)
             self._send(ep, "gps_raw_int", int(self.t * 1e6), mav.GPS_FIX_TYPE_3D_FIX, lat_i, lon_i, alt_mm,
                        80, 120, int(round(sog * 100)), cog, 12)
         elif mid == mav.MAVLINK_MSG_ID_SYS_STATUS:

@@ -1,8 +1,9 @@
 """`companion sim SCENARIO --over-mavlink`: the scenario as two real processes (sitl vehicle + companion run).
 
-One real run (sea_head_on_ship cut to 160 s, past the CPA at ~128 s, at speedup 6: ~30 s wall) through the
-CLI, checked like the lockstep run: no collision, the head-on passed port to port, the same JSON keys.
-The record -> RunLog conversion is checked on its own without processes.
+One real run (sea_head_on_ship cut to 160 s, past the CPA at ~128 s, at the speed-up calibrated at start)
+through the CLI, valid (both processes kept their rates), checked like the lockstep run: no collision, the
+head-on passed port to port, the same JSON keys. One run at an absurd speed-up, reported INVALID with its
+figures and exit 4. The record -> RunLog conversion and the validity checks are checked without processes.
 """
 
 from __future__ import annotations
@@ -60,12 +61,14 @@ def test_daemon_config_for_a_scenario_loads(tmp_path):
 @pytest.mark.interop
 @pytest.mark.skipif(shutil.which("sitl") is None, reason="`sitl` console script not installed")
 def test_head_on_over_mavlink_like_lockstep(tmp_path, monkeypatch, capsys):
-    monkeypatch.setattr(mr, "run_over_mavlink", functools.partial(mr.run_over_mavlink, speedup=6.0,
-                                                                  workdir=tmp_path / "run"))
+    # the speed-up `companion sim` calibrates at start (printed in the table)
+    monkeypatch.setattr(mr, "run_over_mavlink", functools.partial(mr.run_over_mavlink, workdir=tmp_path / "run"))
     out_m, out_l = tmp_path / "mavlink.json", tmp_path / "lockstep.json"
-    assert simcli.main(["sea_head_on_ship", "--over-mavlink", "--duration", DURATION, "--json", str(out_m)]) == 0
+    rc = simcli.main(["sea_head_on_ship", "--over-mavlink", "--duration", DURATION, "--json", str(out_m)])
     table = capsys.readouterr().out
     print(table)
+    assert rc == 0, table  # 4: the run did not keep its rates at the calibrated speed-up (the figures are above)
+    assert "VALID" in table and "INVALID" not in table
     assert simcli.main(["sea_head_on_ship", "--duration", DURATION, "--json", str(out_l)]) == 0
     m, lock = json.loads(out_m.read_text()), json.loads(out_l.read_text())
     assert set(m) == set(lock)
@@ -80,3 +83,62 @@ def test_head_on_over_mavlink_like_lockstep(tmp_path, monkeypatch, capsys):
     assert "SHIP" in table and "Rule 14" in table
     stats = json.loads((tmp_path / "run" / "daemon_stats.json").read_text())
     print({k: stats[k] for k in ("loop_hz", "overruns", "latency_median_ms", "latency_p99_ms")})
+
+
+def _daemon_stats(**kw):
+    d = {"ticks": 10000, "loop_hz": 99.6, "nominal_hz": 100.0, "overruns": 20, "latency_p99_ms": 4.0,
+         "setpoint_latency_p99_ms": 5.0, "late_inputs": 0, "max_tick_ms": 8.0, "latency_median_ms": 0.6}
+    return {**d, **kw}
+
+
+def _vehicle_stats(**kw):
+    return {**{"sim_rate": 0.999, "late_pct": 0.2, "lag_p99_ms": 3.0, "lag_max_ms": 9.0, "resyncs": 0}, **kw}
+
+
+def _decisions(offsets_s):
+    return [{"t": 10.0 + 0.1 * k, "t_ap": 10.0 + 0.1 * k - off} for k, off in enumerate(offsets_s)]
+
+
+def test_validity_checks_each_figure_in_simulation_time():
+    from sitl.run_validity import assess, failed, telemetry_delays_ms
+
+    steady = _decisions([0.3 + 0.002 * (k % 3) for k in range(500)])  # receipt - sample time: 0-4 ms spread
+    args = {"control_dt_s": 0.01, "setpoint_hz": 100.0}
+    ok = assess(_daemon_stats(), _vehicle_stats(), steady, **args)
+    assert ok["valid"], failed(ok)
+    assert ok["figures"]["telemetry_delay_p99_ms"] == pytest.approx(4.0)
+    for daemon, vehicle, what in (
+        (_daemon_stats(loop_hz=90.0), _vehicle_stats(), "daemon loop"),
+        (_daemon_stats(overruns=150), _vehicle_stats(), "daemon overruns"),
+        (_daemon_stats(latency_p99_ms=12.0), _vehicle_stats(), "daemon latency p99"),
+        (_daemon_stats(setpoint_latency_p99_ms=25.0), _vehicle_stats(), "setpoint latency p99"),
+        (_daemon_stats(), _vehicle_stats(sim_rate=0.9), "vehicle sim rate"),
+        (_daemon_stats(), _vehicle_stats(late_pct=3.0), "vehicle late steps"),
+        (_daemon_stats(), {}, "vehicle sim rate"),  # no vehicle figures: not measured, not valid
+    ):
+        v = assess(daemon, vehicle, steady, **args)
+        assert not v["valid"] and [c["name"] for c in v["checks"] if not c["ok"]][0] == what, failed(v)
+    # the vehicle falling behind the daemon's clock: receipt - sample time grows by 1 ms per decision
+    drift = _decisions([0.3 + 0.001 * k for k in range(500)])
+    v = assess(_daemon_stats(), _vehicle_stats(), drift, **args)
+    assert [c["name"] for c in v["checks"] if not c["ok"]] == ["telemetry delay p99"]
+    assert telemetry_delays_ms(drift, t0_ap=10.0 + 0.1 * 400 - 0.7).size == 100  # only after the world started
+
+
+@pytest.mark.interop
+@pytest.mark.skipif(shutil.which("sitl") is None, reason="`sitl` console script not installed")
+def test_overloaded_run_is_reported_invalid_with_its_figures(tmp_path, capsys):
+    """Speed-up 200: the daemon's 100 Hz loop would need 20 000 ticks per wall second. Not metrics: exit 4."""
+    out = tmp_path / "m.json"
+    rc = simcli.main(["fig08_head_on", "--over-mavlink", "--speedup", "200", "--duration", "10", "--json",
+                      str(out)])
+    text = capsys.readouterr().out
+    print(text)
+    assert rc == 4
+    assert "INVALID" in text and "lower --speedup" in text
+    assert "FAIL daemon loop" in text and "vehicle sim rate" in text  # the figures, not the encounter table
+    assert "CPA m" not in text and "collisions:" not in text
+    j = json.loads(out.read_text())
+    assert j["valid"] is False and not j["validity"]["valid"] and "encounters" not in j
+    loop = next(c for c in j["validity"]["checks"] if c["name"] == "daemon loop")
+    assert loop["value"] < 95.0 and loop["ok"] is False

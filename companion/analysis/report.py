@@ -155,7 +155,49 @@ def table2(rows: Mapping[str, Mapping | RunMetrics]) -> str:
     return _table(headers, body, right={1, 2, 3, 4})
 
 
-__all__ = ["METHOD_LABELS", "encounter_table", "summary", "table2", "write_json"]
+def validity_text(validity: Mapping) -> str:
+    """An over-MAVLink run's rate checks (sitl/run_validity.py), one line each, then VALID / INVALID."""
+    lines = [f"run validity at speed-up {validity.get('speedup', float('nan')):g} (simulation time):"]
+    for c in validity.get("checks", []):
+        mark = "ok  " if c["ok"] else "FAIL"
+        lines.append(f"  {mark} {c['name']:22s} {_fmt(c['value'], '.2f'):>9s} {c['unit']:14s} (limit {c['op']} "
+                     f"{c['limit']:g})")
+    f = validity.get("figures", {})
+    lines.append(f"  daemon: loop {_fmt(f.get('loop_hz'), '.1f')} Hz of {_fmt(f.get('nominal_hz'), '.0f')}, "
+                 f"{f.get('overruns', '-')} overruns in {f.get('ticks', '-')} ticks, max tick "
+                 f"{_fmt(f.get('max_tick_ms'), '.1f')} ms; telemetry delay median "
+                 f"{_fmt(f.get('telemetry_delay_median_ms'), '.1f')} / max {_fmt(f.get('telemetry_delay_max_ms'), '.1f')} ms")
+    rate = f.get("vehicle_sim_rate")
+    lines.append(f"  vehicle: sim rate {_fmt(100.0 * rate if rate is not None else None, '.1f')} %, step lag p99 "
+                 f"{_fmt(f.get('vehicle_lag_p99_ms'), '.1f')} / max {_fmt(f.get('vehicle_lag_max_ms'), '.1f')} ms, "
+                 f"{f.get('vehicle_resyncs', '-')} resyncs")
+    lines.append("VALID" if validity.get("valid") else "INVALID")
+    return "\n".join(lines)
+
+
+def invalid_advice(validity: Mapping, *, suggest: float | None = None) -> str:
+    """Why an over-MAVLink run is not reported as metrics, and what to do (``suggest``: the speed-up calibrated
+    now, when the run was at the user's; None: the run was at the calibrated one)."""
+    k = validity.get("speedup", float("nan"))
+    if suggest is not None:
+        what = f"lower --speedup (this machine sustains about {suggest:g} now; no --speedup measures it at start)"
+    else:
+        what = ("the machine got busier than at the calibration: run again, or give a lower --speedup "
+                f"(e.g. {max(k / 2.0, 0.5):g})")
+    return (f"INVALID run: the vehicle and the daemon did not both keep their rates at speed-up {k:g}, so the "
+            f"encounter metrics would be artefacts of the load and are not reported; {what}")
+
+
+def invalid_json(scenario: str, method: str, seed: int, validity: Mapping, calibration=None) -> dict:
+    """``--json`` of an invalid run: the validity and its figures, no metrics."""
+    out = {"scenario": scenario, "method": method, "seed": seed, "valid": False, "validity": dict(validity)}
+    if calibration is not None:
+        out["calibration"] = calibration.to_dict()
+    return out
+
+
+__all__ = ["METHOD_LABELS", "encounter_table", "invalid_advice", "invalid_json", "summary", "table2",
+           "validity_text", "write_json"]
 
 
 def write_json(target: str, data) -> None:

@@ -329,7 +329,11 @@ class Pipeline:
         """One control tick; avoidance re-runs when its period has elapsed."""
         if self.avoidance_due(own.t_us):
             self._decision = self.decide(own, targets)
-            self._next_avoidance_us = own.t_us + self.avoidance_period_us
+            # one period after the last one was due, not after this tick: on a jittery tick grid (the daemon)
+            # `t + period` slipped the 10 Hz avoidance to ~9.4 Hz; from now when a whole period was missed
+            period = self.avoidance_period_us
+            nxt = (own.t_us if self._next_avoidance_us is None else self._next_avoidance_us) + period
+            self._next_avoidance_us = nxt if nxt > own.t_us else own.t_us + period
             fresh = True
         else:
             fresh = False
