@@ -142,3 +142,45 @@ def test_overloaded_run_is_reported_invalid_with_its_figures(tmp_path, capsys):
     assert j["valid"] is False and not j["validity"]["valid"] and "encounters" not in j
     loop = next(c for c in j["validity"]["checks"] if c["name"] == "daemon loop")
     assert loop["value"] < 95.0 and loop["ok"] is False
+
+
+def test_avoidance_keeps_its_rate_on_a_jittery_tick_grid():
+    """The daemon's ticks land 0-3 ms after each 10 ms slot; 10 Hz avoidance must stay 10 Hz (was ~9.4 Hz:
+    the next decision was scheduled a period after the tick that ran it, not after the one that was due)."""
+    import numpy as np
+
+    from companion.core.pipeline import Pipeline
+    from companion.core.types import OwnState, TargetSet
+
+    sc = load_scenario("fig08_head_on")
+    pipe = Pipeline(sc.own_method_config(), sc.boat_profile(), sc.make_route(), mode="tvo")
+    rng = np.random.default_rng(1)
+    ran = 0
+    for k in range(2000):  # 20 s of 100 Hz ticks
+        t = k * 10_000 + int(rng.integers(0, 3000))
+        tick = pipe.step(OwnState(t, 0.0, 0.0, 0.0, 0.5, math.pi / 2, 0.0, t, t), TargetSet.empty())
+        ran += tick.diagnostics.avoidance_ran
+    assert 199 <= ran <= 201  # 10 Hz over 20 s
+
+
+def test_calibration_is_bounded_and_follows_its_limits():
+    from sitl.calibrate import MAX_SPEEDUP, MIN_SPEEDUP, calibrate
+
+    c = calibrate(load_scenario("fig08_head_on"), n_ticks=50, n_decide=10, n_steps=50, n_sleeps=50)
+    assert MIN_SPEEDUP <= c.speedup <= MAX_SPEEDUP and (c.speedup * 2.0).is_integer()
+    assert c.speedup <= max(MIN_SPEEDUP, min(c.cpu_speedup, c.tick_speedup))
+    assert c.step_ms > 0 and c.tick_ms > 0 and c.decide_ms > c.tick_ms / 10 and c.wake_p99_ms >= 0
+    assert f"speed-up {c.speedup:g}" in c.line()
+
+
+def test_vehicle_pacing_counts_late_steps_and_simulation_rate():
+    from sitl.pacing import PacingStats
+
+    p = PacingStats(dt_s=0.01, speedup=2.0)
+    p.step(0.0, 0.0, 0.5, 0.001)  # before the world started: not counted
+    p.start(100.0, 0.01)
+    for n in range(1, 1001):  # 10 s of world in 5 s of wall at K = 2: on time, but every 100th step 30 ms late
+        p.step(100.0 + n * 0.005, 0.01 + n * 0.01, 0.03 if n % 100 == 0 else 0.0, 0.001)
+    d = p.to_dict()
+    assert d["steps"] == 1000 and d["late_steps"] == 10 and d["late_pct"] == pytest.approx(1.0)
+    assert d["sim_rate"] == pytest.approx(1.0) and d["lag_max_ms"] == pytest.approx(30.0, rel=1e-5)

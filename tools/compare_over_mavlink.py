@@ -1,7 +1,8 @@
 #!/usr/bin/env python3
 """Lockstep vs over-MAVLink, per encounter, every scenario with an [expect] block (docs/results.md).
 
-    python tools/compare_over_mavlink.py [--scenario NAME ...] [--speedup K] [--json FILE] [--markdown FILE]
+    python tools/compare_over_mavlink.py [--scenario NAME ...] [--speedup K] [--attempts N]
+                                         [--json FILE [--append]] [--markdown FILE]
 
 Per scenario: one lockstep run (sitl.runner.run_lockstep) and one over-MAVLink run (sitl vehicle + companion
 run as two processes, sitl.mavlink_run.run_until_valid: the speed-up calibrated now, halved and run again
@@ -23,7 +24,7 @@ from pathlib import Path
 TEST_DURATION_S = {"fig12_star": 360.0}  # as tests/test_scenarios_paper.py and tests/test_scenarios_over_mavlink.py
 
 
-def compare(name: str, speedup: float | None = None, method: str = "tvo") -> dict:
+def compare(name: str, speedup: float | None = None, method: str = "tvo", attempts: int = 3) -> dict:
     from companion.analysis.metrics import evaluate
     from sitl.expect import unmet
     from sitl.mavlink_run import run_until_valid
@@ -36,7 +37,7 @@ def compare(name: str, speedup: float | None = None, method: str = "tvo") -> dic
     lock = evaluate(run_lockstep(sc, method, duration_s=dur), sc.method_config())
     w_lock = time.perf_counter() - w
     w = time.perf_counter()
-    log = run_until_valid(sc, method, speedup=speedup, duration_s=dur)
+    log = run_until_valid(sc, method, speedup=speedup, duration_s=dur, attempts=attempts)
     w_mav = time.perf_counter() - w
     mav = evaluate(log, sc.method_config())
     v = log.extra["validity"]
@@ -111,7 +112,9 @@ def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--scenario", action="append", help="only these (repeatable; default: every one with [expect])")
     p.add_argument("--speedup", type=float, default=None, help="over-MAVLink speed-up (default: calibrated now)")
+    p.add_argument("--attempts", type=int, default=3, help="over-MAVLink runs per scenario until a valid one")
     p.add_argument("--json", metavar="FILE", help="also write the results as JSON")
+    p.add_argument("--append", action="store_true", help="add to the results already in --json (table of all)")
     p.add_argument("--markdown", metavar="FILE", help="also write the table to FILE")
     args = p.parse_args(argv)
     from sitl.expect import has_expectations
@@ -119,9 +122,11 @@ def main(argv=None) -> int:
 
     names = args.scenario or [n for n in list_scenarios() if has_expectations(load_scenario(n).expect)]
     results = []
+    if args.append and args.json and Path(args.json).exists():
+        results = [r for r in json.loads(Path(args.json).read_text()) if r["scenario"] not in names]
     w0 = time.perf_counter()
     for name in names:
-        r = compare(name, args.speedup)
+        r = compare(name, args.speedup, attempts=args.attempts)
         results.append(r)
         print(f"{name}: speed-up {r['speedup']:g} valid {r['valid']} attempts {r['attempts']}; wall lockstep "
               f"{r['wall_lockstep_s']:.0f} s, over MAVLink {r['wall_mavlink_s']:.0f} s ({r['sim_s']:.0f} sim s); "
