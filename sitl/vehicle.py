@@ -96,6 +96,8 @@ def add_arguments(ap) -> None:
                     help="the EKF loses its position estimate for DURATION s from T s (repeatable)")
     ap.add_argument("--param", action="append", metavar="NAME=VALUE",
                     help="set an autopilot parameter at start (e.g. FS_GCS_ENABLE=1, MODE_CH=5), repeatable")
+    ap.add_argument("--stats", metavar="FILE",
+                    help="write the step pacing (sim rate, late steps, lag p99/max; sitl/pacing.py) as JSON at exit")
     ap.add_argument("--print-state", type=nonneg_float, default=0.0, metavar="SECONDS",
                     help="print the true state as a JSON line every SECONDS of simulated time")
     ap.add_argument("--signing-key", metavar="FILE",
@@ -176,6 +178,9 @@ def run_vehicle(args) -> int:
         server.run(args.duration)
     finally:
         server.close()
+        if args.stats:
+            with open(args.stats, "w") as f:
+                json.dump(server.pacing.to_dict(), f, indent=1)
     print(f"sitl vehicle: stopped at t = {server.t:.2f} s (world {server.world_time:.2f} s); longest step "
           f"{server.max_step_wall * 1000:.1f} ms wall, fell behind {server.lagging} times; rejected "
           f"{server.rejected_text()}", file=sys.stderr, flush=True)
