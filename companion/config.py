@@ -187,6 +187,9 @@ class SPAEConfig:
     # 0 = none.
     ref_psi_tc_s: float = _p("s", 0.0, default=0.0)
     accel_tc_s: float = _p("s", 0.0, default=0.0)
+    # Yaw-rate limit (ours; core/spae.py SPAE.command): the planned yaw acceleration brakes a yaw rate beyond
+    # yaw_rate_limit x the boat's limits.max_yaw_rate_rps (0 = off)
+    yaw_rate_limit: float = _p("-", 0.0, default=1.5)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -292,6 +295,39 @@ class LimitsConfig:
     max_surge_acc_mps2: float = _p("m/s^2", 0.0, lo_open=True)
 
 
+GAINS_CHOICES = ("method", "derived")
+
+
+@dataclass(frozen=True, kw_only=True)
+class BoatControlConfig:
+    """Boat file ``[control]``: where the SPAE gains come from (docs/identification.md).
+
+    ``gains = "method"`` (the default, and what a file without ``[control]`` gets): t_u, k_u, t_ψ, k_ψ of the
+    method config (the paper's Table 1 for config/paper.toml). ``"derived"``: from this profile's thruster lag
+    and sensor latency by the rule of ``companion.core.gains.derive_spae_gains``, robust to the profile's
+    control effectiveness (thrust per command / inertia) being off by a factor up to ``uncertainty``.
+    """
+
+    gains: str = field(default="method", metadata={"choices": GAINS_CHOICES})
+    uncertainty: float = _p("-", 1.0, default=1.0)  # factor the profile's thrust/inertia ratios may be off by
+    sensor_latency_s: float = _p("s", 0.0, default=0.1)  # heading/velocity measurement delay (autopilot + link)
+
+
+@dataclass(frozen=True, kw_only=True)
+class FitReport:
+    """Boat file ``[fit]``: how `companion identify` obtained the profile (information only, not used)."""
+
+    logs: tuple[str, ...] = ()  # the logs fitted
+    samples: int = _p("-", 0, default=0)
+    rms_u_mps: float = _p("m/s", 0.0, default=0.0)  # residual of measured vs predicted surge speed
+    rms_r_rps: float = _p("rad/s", 0.0, default=0.0)  # ... and yaw rate
+    r2_u: float = _p("-", default=0.0)  # coefficient of determination, surge speed
+    r2_r: float = _p("-", default=0.0)  # ... yaw rate
+    anchor: str = ""  # the one absolute scale given (e.g. "max_forward_n = 239.2"): the rest is relative to it
+    stderr_rel: tuple[float, ...] = ()  # relative standard error of each fitted parameter, in ``params`` order
+    params: tuple[str, ...] = ()
+
+
 @dataclass(frozen=True, kw_only=True)
 class BoatProfile:
     name: str
@@ -299,6 +335,8 @@ class BoatProfile:
     hull: HullConfig
     thrusters: ThrusterConfig
     limits: LimitsConfig
+    control: BoatControlConfig = field(default_factory=BoatControlConfig)
+    fit: FitReport | None = None
 
 
 # --------------------------------------------------------------------------- loader

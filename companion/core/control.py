@@ -44,6 +44,7 @@ from dataclasses import dataclass
 from companion.config import BoatProfile, MethodConfig
 from companion.core.allocation import Allocation, allocate
 from companion.core.differentiator import Differentiator
+from companion.core.gains import spae_gains
 from companion.core.spae import SPAE, RefShaper, _wrap
 from companion.core.types import OwnState, ThrusterCommand
 
@@ -87,8 +88,16 @@ class Controller:
         mask = [True, False, True, False, False, False, False, False]
         self.diff = Differentiator(eps, dc, angle_mask=mask)
         self.accel_from_rates = dc.accel_from_rates
-        sc = method.spae
+        sc = spae_gains(boat, method)  # the method's Table 1 gains, or derived from the profile (core/gains.py)
+        self.spae_cfg = sc
         self.spae = SPAE(sc, sc.mass_scale * boat.hull.m_u, sc.inertia_scale * boat.hull.i_z, self.dt_nominal)
+        thr = boat.thrusters
+        # yaw-rate limit (ours; SPAEConfig.yaw_rate_limit x the profile's max yaw rate; 0 = off)
+        self.r_max = sc.yaw_rate_limit * boat.limits.max_yaw_rate_rps if sc.yaw_rate_limit > 0.0 else math.inf
+        # what the thrusters can deliver per axis: d̂ is kept inside it (saturation handling)
+        self._d_u_range = (-2.0 * thr.max_reverse_n, 2.0 * thr.max_forward_n)
+        m_yaw = (thr.max_forward_n + thr.max_reverse_n) * thr.y_offset_m
+        self._d_psi_range = (-m_yaw, m_yaw)
         self.last_t_us: int | None = None
         self.last_output: ControlOutput | None = None
         self._pos_key = None
@@ -98,7 +107,7 @@ class Controller:
         self._pos_t = 0  # µs, sample time of the latched position (tick time when unstamped)
         self._att_t = 0
         self.predict_held = method.differentiator.predict_held
-        self.accel_tc_s = method.spae.accel_tc_s
+        self.accel_tc_s = sc.accel_tc_s
         self._psi_c_ddot_f = self._u_dot_f = self._psi_ddot_f = 0.0
         self.slew_per_s = method.control.cmd_slew_per_s  # 1/s, 0 = none
         self._cmd: tuple[float, float] | None = None  # last (left, right) sent
@@ -201,7 +210,7 @@ class Controller:
         e_psi = _wrap(psi - psi_s)
         e_psi_dot = r - psi_c_dot
         self.spae.set_dt(dt)
-        tau_surge, tau_yaw = self.spae.command(e_u, u_c_dot, e_psi, e_psi_dot, psi_c_ddot)
+        tau_surge, tau_yaw = self.spae.command(e_u, u_c_dot, e_psi, e_psi_dot, psi_c_ddot, r, self.r_max)
         alloc = allocate(tau_surge, tau_yaw, self.boat.thrusters)
         left, right = alloc.left, alloc.right
         slewed = False
@@ -212,7 +221,9 @@ class Controller:
         # the slew limit holds a command back: that lasts a few ticks and its mean is delivered (freezing there
         # was measured to cost speed tracking: fig08_head_on RMS e_u 0.011 -> 0.048 m/s)
         self.spae.update_estimates(
-            u_dot, psi_ddot, alloc.saturated, surge_saturated=alloc.surge_limited, yaw_saturated=alloc.yaw_limited
+            u_dot, psi_ddot, alloc.saturated, surge_saturated=alloc.surge_limited, yaw_saturated=alloc.yaw_limited,
+            surge_excess=tau_surge - alloc.tau_surge, yaw_excess=tau_yaw - alloc.tau_yaw,
+            d_u_range=self._d_u_range, d_psi_range=self._d_psi_range,
         )
         self.ticks += 1
         out = ControlOutput(

@@ -93,11 +93,19 @@ class SPAE:
         self.u_dot_p = 0.0
         self.psi_ddot_p = 0.0
 
-    def command(self, e_u: float, u_c_dot: float, e_psi: float, e_psi_dot: float, psi_c_ddot: float):
-        """Eqs 26-29: (τ_surge, τ_yaw) from the errors; e_ψ is wrapped to (-π, π] here."""
+    def command(self, e_u: float, u_c_dot: float, e_psi: float, e_psi_dot: float, psi_c_ddot: float,
+                r: float = 0.0, r_max: float = math.inf):
+        """Eqs 26-29: (τ_surge, τ_yaw) from the errors; e_ψ is wrapped to (-π, π] here.
+
+        Yaw-rate limit (ours): with r_max finite the planned yaw acceleration is kept inside
+        [(−r_max − r)·4/t_ψ, (r_max − r)·4/t_ψ], so a yaw rate beyond ±r_max is braked at the loop's own
+        derivative gain (inactive while |r| < r_max and the plan asks less than that)."""
         e_psi = _wrap(e_psi)
         self.u_dot_p = planned_surge_acc(u_c_dot, e_u, self.cfg.t_u_s)
         self.psi_ddot_p = planned_yaw_acc(psi_c_ddot, e_psi, e_psi_dot, self.cfg.t_psi_s)
+        if r_max < math.inf and math.isfinite(r):
+            g = 4.0 / self.cfg.t_psi_s
+            self.psi_ddot_p = min(max(self.psi_ddot_p, (-r_max - r) * g), (r_max - r) * g)
         tau_surge = surge_law(self.m_u_hat, self.u_dot_p, self.d_u_hat)
         tau_yaw = yaw_law(self.i_z_hat, self.psi_ddot_p, self.d_psi_hat)
         return tau_surge, tau_yaw
@@ -110,14 +118,29 @@ class SPAE:
         *,
         surge_saturated: bool | None = None,
         yaw_saturated: bool | None = None,
+        surge_excess: float = 0.0,
+        yaw_excess: float = 0.0,
+        d_u_range: tuple[float, float] = (-math.inf, math.inf),
+        d_psi_range: tuple[float, float] = (-math.inf, math.inf),
     ) -> None:
-        """Eqs 30-31 after the command; frozen while saturated (per axis when given separately)."""
+        """Eqs 30-31 after the command; frozen while saturated (per axis when given separately).
+
+        Saturation handling (ours): ``surge_excess`` / ``yaw_excess`` = demanded − achieved τ on the axis
+        (0 = unknown). While an axis saturates, an update that moves d̂ against the excess (and so the
+        demand back towards what the thrusters can give) is still taken: only the winding direction is
+        frozen, so a d̂ that drove the axis into saturation can unwind (with a plain freeze it could hold the
+        thrusters at full opposite thrust for good). ``d_*_range``: d̂ is clipped to it (what the thrusters can
+        deliver on that axis)."""
         s_u = saturated if surge_saturated is None else surge_saturated
         s_psi = saturated if yaw_saturated is None else yaw_saturated
-        if not s_u and math.isfinite(u_dot_meas):
-            self.d_u_hat = surge_estimate(self.d_u_hat, self.k_u, self.m_u_hat, self.u_dot_p, u_dot_meas)
-        if not s_psi and math.isfinite(psi_ddot_meas):
-            self.d_psi_hat = yaw_estimate(self.d_psi_hat, self.k_psi, self.i_z_hat, self.psi_ddot_p, psi_ddot_meas)
+        if math.isfinite(u_dot_meas):
+            d = surge_estimate(self.d_u_hat, self.k_u, self.m_u_hat, self.u_dot_p, u_dot_meas)
+            if not s_u or (d - self.d_u_hat) * surge_excess < 0.0:
+                self.d_u_hat = min(max(d, d_u_range[0]), d_u_range[1])
+        if math.isfinite(psi_ddot_meas):
+            d = yaw_estimate(self.d_psi_hat, self.k_psi, self.i_z_hat, self.psi_ddot_p, psi_ddot_meas)
+            if not s_psi or (d - self.d_psi_hat) * yaw_excess < 0.0:
+                self.d_psi_hat = min(max(d, d_psi_range[0]), d_psi_range[1])
 
 
 def _limit_step(pos: float, vel: float, target: float, v_max: float, a_max: float, dt: float, t_lin: float = 0.0):
