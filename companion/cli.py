@@ -26,6 +26,18 @@ def _cmd_table2(args: argparse.Namespace, rest: list[str]) -> int:
     return table2.main(rest)
 
 
+def _cmd_identify(args: argparse.Namespace, rest: list[str]) -> int:
+    from companion import identify
+
+    return identify.main(rest)
+
+
+def _cmd_trial(args: argparse.Namespace, rest: list[str]) -> int:
+    from companion import trial
+
+    return trial.main(rest)
+
+
 def _cmd_run(args: argparse.Namespace, rest: list[str]) -> int:
     from companion import daemon
 
@@ -36,6 +48,8 @@ COMMANDS = {
     "run": (_cmd_run, "run the companion daemon against an autopilot (MAVLink) and AIS"),
     "sim": (_cmd_sim, "run a scenario in lockstep (or over MAVLink) and report encounters"),
     "bench": (_cmd_bench, "time avoidance and control ticks"),
+    "identify": (_cmd_identify, "fit a boat profile (config/boats/NAME.toml) to recorded manoeuvres"),
+    "trial": (_cmd_trial, "drive the identification manoeuvres over MAVLink and record the log"),
     "table2": (_cmd_table2, "the paper's Table 2: star scenario, all three methods, N encounters"),
 }
 

@@ -187,9 +187,6 @@ class SPAEConfig:
     # 0 = none.
     ref_psi_tc_s: float = _p("s", 0.0, default=0.0)
     accel_tc_s: float = _p("s", 0.0, default=0.0)
-    # Yaw-rate limit (ours; core/spae.py SPAE.command): the planned yaw acceleration brakes a yaw rate beyond
-    # yaw_rate_limit x the boat's limits.max_yaw_rate_rps (0 = off)
-    yaw_rate_limit: float = _p("-", 0.0, default=1.5)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -311,6 +308,12 @@ class BoatControlConfig:
     gains: str = field(default="method", metadata={"choices": GAINS_CHOICES})
     uncertainty: float = _p("-", 1.0, default=1.0)  # factor the profile's thrust/inertia ratios may be off by
     sensor_latency_s: float = _p("s", 0.0, default=0.1)  # heading/velocity measurement delay (autopilot + link)
+    # yaw-rate limit (core/spae.py SPAE.command): the planned yaw acceleration brakes a yaw rate beyond
+    # yaw_rate_limit x limits.max_yaw_rate_rps (0 = off, the paper's laws)
+    yaw_rate_limit: float = _p("-", 0.0, default=0.0)
+    # saturation: "freeze" = d̂ frozen on a saturated axis (the paper's scheme as core/spae.py had it);
+    # "unwind" = only the winding direction frozen and d̂ kept within what the thrusters deliver
+    anti_windup: str = field(default="freeze", metadata={"choices": ("freeze", "unwind")})
 
 
 @dataclass(frozen=True, kw_only=True)

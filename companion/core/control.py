@@ -92,9 +92,12 @@ class Controller:
         self.spae_cfg = sc
         self.spae = SPAE(sc, sc.mass_scale * boat.hull.m_u, sc.inertia_scale * boat.hull.i_z, self.dt_nominal)
         thr = boat.thrusters
-        # yaw-rate limit (ours; SPAEConfig.yaw_rate_limit x the profile's max yaw rate; 0 = off)
-        self.r_max = sc.yaw_rate_limit * boat.limits.max_yaw_rate_rps if sc.yaw_rate_limit > 0.0 else math.inf
-        # what the thrusters can deliver per axis: d̂ is kept inside it (saturation handling)
+        bc = boat.control
+        # yaw-rate limit (ours; [control] yaw_rate_limit x the profile's max yaw rate; 0 = off)
+        self.r_max = bc.yaw_rate_limit * boat.limits.max_yaw_rate_rps if bc.yaw_rate_limit > 0.0 else math.inf
+        # [control] anti_windup = "unwind": d̂ may unwind while saturated and is kept within what the thrusters
+        # deliver per axis; "freeze" (default): frozen on the saturated axis
+        self.unwind = bc.anti_windup == "unwind"
         self._d_u_range = (-2.0 * thr.max_reverse_n, 2.0 * thr.max_forward_n)
         m_yaw = (thr.max_forward_n + thr.max_reverse_n) * thr.y_offset_m
         self._d_psi_range = (-m_yaw, m_yaw)
@@ -220,11 +223,16 @@ class Controller:
         # Eqs 30-31 after the command; frozen on the axis the allocation could not deliver. Not frozen while
         # the slew limit holds a command back: that lasts a few ticks and its mean is delivered (freezing there
         # was measured to cost speed tracking: fig08_head_on RMS e_u 0.011 -> 0.048 m/s)
-        self.spae.update_estimates(
-            u_dot, psi_ddot, alloc.saturated, surge_saturated=alloc.surge_limited, yaw_saturated=alloc.yaw_limited,
-            surge_excess=tau_surge - alloc.tau_surge, yaw_excess=tau_yaw - alloc.tau_yaw,
-            d_u_range=self._d_u_range, d_psi_range=self._d_psi_range,
-        )
+        if self.unwind:
+            self.spae.update_estimates(
+                u_dot, psi_ddot, alloc.saturated, surge_saturated=alloc.surge_limited,
+                yaw_saturated=alloc.yaw_limited, surge_excess=tau_surge - alloc.tau_surge,
+                yaw_excess=tau_yaw - alloc.tau_yaw, d_u_range=self._d_u_range, d_psi_range=self._d_psi_range,
+            )
+        else:
+            self.spae.update_estimates(
+                u_dot, psi_ddot, alloc.saturated, surge_saturated=alloc.surge_limited, yaw_saturated=alloc.yaw_limited
+            )
         self.ticks += 1
         out = ControlOutput(
             command=ThrusterCommand(t_us, left, right, alloc.saturated),

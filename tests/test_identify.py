@@ -1,0 +1,105 @@
+"""companion identify recovers a known boat (unlike_otter) from simulated trial manoeuvres with sensor noise.
+
+In-process: sitl.plant.SimBoat runs the manoeuvres of companion.trial_plan.TrialPlan; the record has the
+noise of the sitl sensor model (GNSS velocity 0.05 m/s per axis at 10 Hz, heading 0.5°, yaw rate 0.3°/s at
+25 Hz; latency 0 — a latency would be identified as part of the thruster lag). The fit is `companion identify`
+itself (its CLI, on the log file); the coefficients it writes are compared with the true profile's.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from companion.config import load_boat
+from companion.identify import main as identify_main
+from companion.identify import read_log
+from companion.trial_plan import TrialPlan
+from sitl.plant import SimBoat
+from sitl.sensors import AttitudeConfig, GnssConfig, SensorConfig, SensorModel
+
+
+def simulated_trial_log(path, boat_name="unlike_otter", seed=7, log_dt=0.1, dt=0.01):
+    """Drive TrialPlan on SimBoat(boat); write a trial log of the noisy measurements (the format of companion trial)."""
+    prof = load_boat(boat_name)
+    boat = SimBoat(prof)
+    plan = TrialPlan()
+    sensors = SensorModel(SensorConfig(
+        gnss=GnssConfig(rate_hz=10.0, pos_sigma_m=0.3, vel_sigma_mps=0.05, latency_s=0.0),
+        attitude=AttitudeConfig(rate_hz=25.0, heading_sigma_deg=0.5, yaw_rate_sigma_dps=0.3, latency_s=0.0)), seed)
+    every = round(log_dt / dt)
+    cmd = (0.0, 0.0)
+    with open(path, "w") as fh:
+        fh.write(json.dumps({"trial": {"boat": boat_name, "source": "test_identify"}}) + "\n")
+        k = 0
+        while True:
+            t_us = k * round(dt * 1e6)
+            x, y, psi, vn, ve, r = boat.state()
+            sensors.observe(t_us, (x, y), (vn, ve), psi, r)
+            if k % every == 0:
+                own = sensors.own_state(t_us)
+                if own is not None:
+                    left, right, phase = plan.command(t_us / 1e6, own.psi)
+                    if phase is None:
+                        break
+                    cmd = (left, right)
+                    fh.write(json.dumps({"t": t_us / 1e6, "cmd": list(cmd), "x": own.x, "y": own.y, "psi": own.psi,
+                                         "vn": own.vn, "ve": own.ve, "r": own.r, "phase": phase}) + "\n")
+            boat.step(cmd[0], cmd[1], dt)
+            k += 1
+    return prof
+
+
+MAIN = {  # coefficient -> how to read it from a profile: the issue's "main coefficients"
+    "m_u": lambda b: b.hull.m_u,
+    "i_z": lambda b: b.hull.i_z,
+    "x_u": lambda b: b.hull.x_u,
+    "x_uu": lambda b: b.hull.x_uu,
+    "n_r": lambda b: b.hull.n_r,
+    "n_rr": lambda b: b.hull.n_rr,
+    "k_neg": lambda b: b.thrusters.k_neg,
+    "time_constant_s": lambda b: b.thrusters.time_constant_s,
+}
+
+
+def test_identify_recovers_unlike_otter_within_10_percent(tmp_path, capsys):
+    log = tmp_path / "trial.jsonl"
+    true = simulated_trial_log(log)
+    out = tmp_path / "ident.toml"
+    rc = identify_main([str(log), "--boat", "ident", "--out", str(out), "--base", "untuned",
+                        "--max-thrust-n", str(true.thrusters.max_forward_n)])
+    assert rc == 0, capsys.readouterr().err
+    got = load_boat(out)
+    errs = {k: (f(got) - f(true)) / f(true) for k, f in MAIN.items()}
+    print(json.dumps({k: round(100 * e, 2) for k, e in errs.items()}))
+    assert all(abs(e) <= 0.10 for e in errs.values()), errs
+    # the dead band lies in the interval of commanded levels the fit reports
+    lo, hi = (float(x) for x in out.read_text().split("Dead band: any value in [")[1].split(")")[0].split(", "))
+    assert lo <= true.thrusters.dead_band < hi
+    assert got.control.gains == "derived" and got.fit is not None and got.fit.r2_u > 0.99
+    assert (tmp_path / "ident_fit.png").stat().st_size > 10_000
+
+
+def test_identify_rejects_a_log_without_the_fields(tmp_path, capsys):
+    bad = tmp_path / "bad.jsonl"
+    bad.write_text("\n".join(json.dumps({"t": i * 0.1, "cmd": [0, 0]}) for i in range(50)) + "\n")
+    assert identify_main([str(bad), "--out", str(tmp_path / "x.toml")]) == 2
+    assert "fields" in capsys.readouterr().err
+    assert identify_main([str(tmp_path / "missing.jsonl"), "--out", str(tmp_path / "x.toml")]) == 2
+
+
+def test_read_log_body_velocities(tmp_path):
+    """u, v are the ground velocity in body axes: heading east at 2 m/s is u = 2, v = 0."""
+    p = tmp_path / "t.jsonl"
+    rows = [{"t": i * 0.1, "cmd": [0.5, 0.5], "psi": math.pi / 2, "vn": 0.0, "ve": 2.0, "r": 0.0} for i in range(100)]
+    p.write_text("\n".join(json.dumps(r) for r in rows) + "\n")
+    segs = read_log(p)
+    assert len(segs) == 1
+    assert np.allclose(segs[0].u, 2.0) and np.allclose(segs[0].v, 0.0, atol=1e-9)
+
+
+if __name__ == "__main__":
+    pytest.main([__file__, "-q"])
