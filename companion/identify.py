@@ -91,14 +91,25 @@ def read_jsonl_log(path: Path, dt: float) -> list[Segment]:
         data = [r for r in data if all(k in r for k in need)]
         if len(data) < 10:
             raise LogError(f"{path}: fewer than 10 rows with the fields {', '.join(('t',) + need)}")
-        t = np.array([r["t"] for r in data], dtype=float)
-        cmd = np.array([r["cmd"] for r in data], dtype=float)
-        psi = np.array([r["psi"] for r in data], dtype=float)
-        vn = np.array([r["vn"] for r in data], dtype=float)
-        ve = np.array([r["ve"] for r in data], dtype=float)
-        r = np.array([r["r"] for r in data], dtype=float)
+        def col(key):
+            return np.array([math.nan if row[key] is None else row[key] for row in data], dtype=float)
+
+        t, psi, vn, ve, r = col("t"), col("psi"), col("vn"), col("ve"), col("r")
+        cmd = np.array([row["cmd"] for row in data], dtype=float)
+        if not np.isfinite(r).any():  # no yaw rate recorded: from the heading
+            r = np.gradient(np.unwrap(psi), t)
     order = np.argsort(t, kind="stable")
     t, cmd, psi, vn, ve, r = t[order], cmd[order], psi[order], vn[order], ve[order], r[order]
+    if data and "t_pos" in data[0] and "t_att" in data[0]:  # trial log: each sample once, at its own time
+        tp = np.array([math.nan if row.get("t_pos") is None else row["t_pos"] for row in data], dtype=float)[order]
+        ta = np.array([math.nan if row.get("t_att") is None else row["t_att"] for row in data], dtype=float)[order]
+        kp = np.isfinite(tp) & np.diff(tp, prepend=-np.inf).astype(bool)
+        ka = np.isfinite(ta) & np.diff(ta, prepend=-np.inf).astype(bool)
+        kp &= np.diff(np.where(np.isfinite(tp), tp, -np.inf), prepend=-np.inf) > 0
+        ka &= np.diff(np.where(np.isfinite(ta), ta, -np.inf), prepend=-np.inf) > 0
+        if kp.sum() >= 10 and ka.sum() >= 10:
+            g, c, u, v, rr = _resample(t, cmd, ta[ka], psi[ka], r[ka], tp[kp], vn[kp], ve[kp], dt)
+            return split_segments(g, c, u, v, rr, source=str(path))
     g, c, u, v, rr = _resample(t, cmd, t, psi, r, t, vn, ve, dt)
     return split_segments(g, c, u, v, rr, source=str(path))
 
