@@ -203,14 +203,19 @@ def _fmt(x: float) -> str:
     return f"{x:.6g}" if abs(x) >= 1e-4 or x == 0 else f"{x:.4e}"
 
 
-def profile_toml(name: str, res: FitResult, base: BoatProfile, logs: list[str], mass_kg: float | None = None) -> str:
+def profile_toml(name: str, res: FitResult, base: BoatProfile, logs: list[str], mass_kg: float | None = None,
+                 limits: BoatProfile | None = None) -> str:
     v = profile_values(res, base, mass_kg)
+    if limits is not None:
+        v["limits"] = {f: getattr(limits.limits, f) for f in ("top_speed_mps", "max_yaw_rate_rps", "max_yaw_acc_rps2",
+                                                               "max_surge_acc_mps2")}
     lines = [f"# Identified by `companion identify` from {len(logs)} log(s); base profile {base.name!r}.",
              f"# Scale anchor: max forward thrust {res.max_forward_n:.6g} N per thruster (an input, not fitted).",
              f"# Residuals: u {res.rms_u:.4f} m/s RMS (R^2 {res.r2_u:.4f}), r {res.rms_r:.4f} rad/s RMS"
              f" (R^2 {res.r2_r:.4f}), {res.samples} samples.",
              f"# Dead band: any value in [{res.dead_band_interval[0]:.3g}, {res.dead_band_interval[1]:.3g}) fits alike.",
-             "# Not identified (from the base): mass split rigid/added, radius, length, beam, n_max; limits by rule.",
+             "# Not identified (from the base): mass split rigid/added, radius, length, beam, n_max; limits "
+             + (f"from {limits.name!r}." if limits is not None else "by rule."),
              f'name = "{name}"', f'description = "identified from {", ".join(Path(p).name for p in logs)[:120]}"', ""]
     for table in ("hull", "thrusters", "limits"):
         lines.append(f"[{table}]")
@@ -265,10 +270,14 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--left-servo", type=int, default=1)
     ap.add_argument("--right-servo", type=int, default=3)
     ap.add_argument("--pwm", default="1100,1500,1900", help="tlog: PWM min,trim,max")
+    ap.add_argument("--limits", default=None, metavar="PROFILE",
+                    help="take [limits] (what the controller may ask: policy, not identified) from this profile "
+                         "instead of the rule")
     ap.add_argument("--plot", default=None, help="PNG of measured vs predicted (default: next to the profile)")
     args = ap.parse_args(argv)
     try:
         base = load_boat(args.base)
+        lim = load_boat(args.limits) if args.limits else None
         pwm = tuple(int(x) for x in args.pwm.split(","))
         if len(pwm) != 3 or not pwm[0] < pwm[1] < pwm[2]:
             raise LogError(f"--pwm: need min < trim < max, got {args.pwm!r}")
@@ -283,7 +292,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"companion identify: {exc}", file=sys.stderr)
         return 2
     out = Path(args.out) if args.out else CONFIG_DIR / "boats" / f"{args.boat}.toml"
-    out.write_text(profile_toml(args.boat, res, base, args.logs, args.mass_kg))
+    out.write_text(profile_toml(args.boat, res, base, args.logs, args.mass_kg, lim))
     load_boat(out)  # what was written loads
     plot = Path(args.plot) if args.plot else out.with_name(out.stem + "_fit.png")
     plot_fit(res, segs, plot)
