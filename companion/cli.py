@@ -36,6 +36,18 @@ def _cmd_fuzz(args: argparse.Namespace, rest: list[str]) -> int:
     return fuzz.main(rest)
 
 
+def _cmd_identify(args: argparse.Namespace, rest: list[str]) -> int:
+    from companion import identify
+
+    return identify.main(rest)
+
+
+def _cmd_trial(args: argparse.Namespace, rest: list[str]) -> int:
+    from companion import trial
+
+    return trial.main(rest)
+
+
 def _cmd_run(args: argparse.Namespace, rest: list[str]) -> int:
     from companion import daemon
 
@@ -46,6 +58,8 @@ COMMANDS = {
     "run": (_cmd_run, "run the companion daemon against an autopilot (MAVLink) and AIS"),
     "sim": (_cmd_sim, "run a scenario in lockstep (or over MAVLink) and report encounters"),
     "bench": (_cmd_bench, "time avoidance and control ticks"),
+    "identify": (_cmd_identify, "fit a boat profile (config/boats/NAME.toml) to recorded manoeuvres"),
+    "trial": (_cmd_trial, "drive the identification manoeuvres over MAVLink and record the log"),
     "table2": (_cmd_table2, "the paper's Table 2: star scenario, all three methods, N encounters"),
     "fuzz": (_cmd_fuzz, "fuzz the daemon's inputs (MAVLink, AIS NMEA, config, scenario loaders) in-process"),
 }
