@@ -32,10 +32,17 @@ def _cmd_run(args: argparse.Namespace, rest: list[str]) -> int:
     return daemon.main(rest)
 
 
+def _cmd_replay(args: argparse.Namespace, rest: list[str]) -> int:
+    from companion import replaycli
+
+    return replaycli.main(rest)
+
+
 COMMANDS = {
     "run": (_cmd_run, "run the companion daemon against an autopilot (MAVLink) and AIS"),
     "sim": (_cmd_sim, "run a scenario in lockstep (or over MAVLink) and report encounters"),
     "bench": (_cmd_bench, "time avoidance and control ticks"),
+    "replay": (_cmd_replay, "replay a flight-recorder log through the pipeline (bit-exact check, what-if)"),
     "table2": (_cmd_table2, "the paper's Table 2: star scenario, all three methods, N encounters"),
 }
 

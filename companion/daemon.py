@@ -138,6 +138,7 @@ class Daemon:
         self._run_t0_us = self._run_t1_us = 0
         self._was_commanding = False
         self.exit_reason = ""
+        self.recording = None  # companion.flight_recorder.DaemonRecording when the run is recorded
 
     # ------------------------------------------------------------------ records
     def _tap(self, kind: str, t_us: int, rec: Any) -> None:
@@ -153,6 +154,8 @@ class Daemon:
         log.info("avoidance kernels ready in %.2f s", jit.warm_up())
         self.link = link = make_link(cfg, self.now_us)
         link.open()
+        if self.recording is not None:
+            self.recording.attach_link(link)
         self.out(f"companion: connecting {cfg.mavlink.connection} (output {cfg.output.mode}, takeover "
                  f"{cfg.takeover.mode}, time scale {self.time_scale:g})")
         bring_up(link, cfg)
@@ -165,10 +168,14 @@ class Daemon:
         self.output.start()
         if cfg.ais_sources.nmea:
             self.ais_link = open_ais_link(cfg.ais, link.origin)
+            if self.recording is not None:
+                self.recording.attach_ais(self.ais_link)
             log.info("AIS NMEA on %s", getattr(self.ais_link.source, "port", cfg.ais.serial_device))
         self.out(f"companion: route {len(route)} waypoints, origin {link.origin[0]:.7f}, {link.origin[1]:.7f}; "
                  f"control {1e6 / self.dt_us:.0f} Hz, avoidance {1e6 / self.avoid_period_us:.0f} Hz, "
                  f"setpoints {1e6 / self.setpoint_period_us:.0f} Hz")
+        if self.recording is not None:
+            self.recording.started(self.now_us())
 
     def _sync_leg(self) -> None:
         """Start guidance on the leg that ends at the autopilot's current mission item."""
@@ -391,6 +398,9 @@ def build_parser() -> argparse.ArgumentParser:
                     help="override status.log_level")
     ap.add_argument("--check", action="store_true", help="check the configuration and exit")
     ap.add_argument("--decisions", metavar="FILE", help="write every avoidance decision as a JSON line to FILE")
+    ap.add_argument("--log-dir", metavar="DIR", default="logs",
+                    help="flight recorder: write the run's .tlog into DIR (default logs/; docs/recording.md)")
+    ap.add_argument("--no-log", action="store_true", help="do not record the run")
     ap.add_argument("--stats", metavar="FILE", help="write the loop's numbers (rate, overruns, latency median/p99) "
                     "as JSON to FILE at exit")
     return ap
@@ -420,6 +430,15 @@ def main(argv: list[str] | None = None) -> int:
 
     signal.signal(signal.SIGTERM, on_signal)
     signal.signal(signal.SIGINT, on_signal)
+    recording = None
+    if not args.no_log:
+        from companion.flight_recorder import open_recording  # noqa: PLC0415
+
+        try:
+            recording = daemon.recording = open_recording(daemon, args.log_dir)
+        except OSError as exc:
+            print(f"companion run: --log-dir {args.log_dir}: {exc.strerror or exc}", file=sys.stderr)
+            return 2
     decisions = None
     if args.decisions:
         decisions = DecisionLog(args.decisions, daemon)
@@ -442,6 +461,10 @@ def main(argv: list[str] | None = None) -> int:
         daemon.shutdown(failure)
         if decisions is not None:
             decisions.close()
+        if recording is not None:
+            recording.rec.close()
+            daemon.out(f"companion: log {recording.rec.path} ({recording.rec.counts.bytes} bytes, "
+                       f"{recording.rec.counts.decisions} decisions)")
         if args.stats:
             with open(args.stats, "w") as f:
                 json.dump(daemon.stats_dict(), f, indent=1)

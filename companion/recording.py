@@ -52,6 +52,7 @@ mav = mavutil.mavlink
 PAYLOAD_HEADER = 0xA150  # 41296: the run's header JSON (local-use TUNNEL payload types are >= 32768)
 PAYLOAD_NMEA = 0xA151  # one NMEA sentence as received
 PAYLOAD_NMEA_CONT = 0xA152  # continuation of a sentence longer than 128 bytes
+PAYLOAD_START = 0xA153  # what the run started with (route, origin, autopilot ids), JSON like the header
 TUNNEL_BYTES = 128
 PREFIX = "companion"
 
@@ -131,6 +132,7 @@ class Recorder:
         self._next_flush = 0.0
         self._last_error_log = -1e9
         self._seq = 0
+        self.start_record: dict[str, Any] | None = None
         self.cfg.log_dir = Path(self.cfg.log_dir)
         self.cfg.log_dir.mkdir(parents=True, exist_ok=True)
         self._open_new()
@@ -178,13 +180,17 @@ class Recorder:
             log.info("log budget %d bytes: removed %s", budget, p.name)
 
     def _write_header(self) -> None:
-        data = json.dumps(self.header, sort_keys=True).encode()
+        self._json(self.t0_epoch_us, PAYLOAD_HEADER, self.header)
+        if self.start_record is not None:  # a rotated file replays on its own
+            self._json(self.t0_epoch_us, PAYLOAD_START, self.start_record)
+
+    def _json(self, ts_epoch_us: int, payload_type: int, doc: dict) -> None:
+        data = json.dumps(doc, sort_keys=True).encode()
         chunks = [data[i:i + TUNNEL_BYTES] for i in range(0, len(data), TUNNEL_BYTES)]
         if not chunks or len(chunks[-1]) == TUNNEL_BYTES:
             chunks.append(b"")
-        t = self.t0_epoch_us
         for c in chunks:
-            self._entry(t, self._tunnel(PAYLOAD_HEADER, c))
+            self._entry(ts_epoch_us, self._tunnel(payload_type, c))
 
     def _tunnel(self, payload_type: int, data: bytes) -> bytes:
         payload = bytes(data) + bytes(TUNNEL_BYTES - len(data))
@@ -251,6 +257,17 @@ class Recorder:
         self.counts.messages_out += 1
         self._entry(self._ts(t_us), buf)
 
+    def start(self, t_us: int, record: dict[str, Any]) -> None:
+        """What the run started with (JSON): replay rebuilds the daemon's start-up state from it."""
+        self.start_record = dict(record)
+        self._json(self._ts(t_us), PAYLOAD_START, self.start_record)
+
+    def tick(self, t_us: int) -> None:
+        """A control tick's time: the messages and lines recorded since the previous tick are its inputs
+        (DEBUG_VECT ``"CA_TICK"``, ``time_usec`` = the tick's time)."""
+        msg = self._enc.debug_vect_encode(b"CA_TICK", int(t_us), 0.0, 0.0, 0.0)
+        self._entry(self._ts(t_us), msg.pack(self._enc))
+
     def nmea(self, t_us: int, sentence: str | bytes) -> None:
         """One received NMEA line as TUNNEL chunks."""
         data = sentence.encode("ascii", errors="replace") if isinstance(sentence, str) else bytes(sentence)
@@ -301,6 +318,7 @@ class TlogReadResult:
     path: Path
     entries: list[tuple[int, Any]] = field(default_factory=list)  # (timestamp µs, pymavlink message)
     header: dict[str, Any] | None = None
+    start: dict[str, Any] | None = None  # the last start record (PAYLOAD_START)
     damage: str | None = None  # None: read to the end cleanly
     bytes_read: int = 0
     size: int = 0
@@ -332,6 +350,7 @@ def read_tlog(path: str | Path) -> TlogReadResult:
     dec.robust_parsing = False
     i = 0
     header = bytearray()
+    start = bytearray()
     header_done = False
     while i < len(data):
         if i + 8 > len(data):
@@ -363,6 +382,17 @@ def read_tlog(path: str | Path) -> TlogReadResult:
                 except ValueError as exc:
                     res.damage = f"header is not valid JSON: {exc}"
                     break
+            continue
+        if msg.get_type() == "TUNNEL" and msg.payload_type == PAYLOAD_START:
+            start += bytes(msg.payload[:msg.payload_length])
+            if msg.payload_length < TUNNEL_BYTES:
+                try:
+                    res.start = json.loads(start.decode())
+                except ValueError as exc:
+                    res.damage = f"start record is not valid JSON: {exc}"
+                    break
+                start = bytearray()
+                res.entries.append((ts, msg))  # in the stream: replay starts here
             continue
         res.entries.append((ts, msg))
     res.bytes_read = i if res.damage is None else res.bytes_read
