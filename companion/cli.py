@@ -38,10 +38,17 @@ def _cmd_replay(args: argparse.Namespace, rest: list[str]) -> int:
     return replaycli.main(rest)
 
 
+def _cmd_report(args: argparse.Namespace, rest: list[str]) -> int:
+    from companion import reportcli
+
+    return reportcli.main(rest)
+
+
 COMMANDS = {
     "run": (_cmd_run, "run the companion daemon against an autopilot (MAVLink) and AIS"),
     "sim": (_cmd_sim, "run a scenario in lockstep (or over MAVLink) and report encounters"),
     "bench": (_cmd_bench, "time avoidance and control ticks"),
+    "report": (_cmd_report, "the encounter table, figures and an HTML page from a log (ours, any .tlog, DataFlash)"),
     "replay": (_cmd_replay, "replay a flight-recorder log through the pipeline (bit-exact check, what-if)"),
     "table2": (_cmd_table2, "the paper's Table 2: star scenario, all three methods, N encounters"),
 }

@@ -1,0 +1,149 @@
+"""`companion report` on logs this project did not write: a .tlog written by pymavlink alone (no decision
+records) and an ArduPilot DataFlash .bin with an NMEA AIS capture beside it. The encounter is a known
+geometry: own ship north at 2 m/s from the origin, a ship from 200 m ahead and 10 m to starboard south at
+3 m/s — closest approach 10 m at t = 40 s, target on the starboard side."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import struct
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+os.environ.setdefault("MAVLINK20", "1")
+from pymavlink import mavutil  # noqa: E402
+
+from companion.core.geometry import ned_to_geodetic  # noqa: E402
+from sitl.ais_encode import ais_vessel_fields, position_report_sentences, static_report_sentences  # noqa: E402
+
+ROOT = Path(__file__).resolve().parent.parent
+ORIGIN = (59.9, 10.7, 0.0)
+MMSI = 257123000
+T0_EPOCH_S = 1_766_000_000.0
+DIMS = (6.0, 4.0, 2.0, 2.0)  # bow, stern, port, starboard: 10 m x 4 m
+
+
+def own_at(t: float) -> tuple[float, float]:
+    return 2.0 * t, 0.0
+
+
+def ship_at(t: float) -> tuple[float, float]:
+    return 200.0 - 3.0 * t, 10.0
+
+
+def _ll(n: float, e: float) -> tuple[float, float]:
+    lat, lon = ned_to_geodetic(n, e, ORIGIN)[:2]
+    return float(lat), float(lon)
+
+
+def _run(*args) -> subprocess.CompletedProcess:
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")]))
+    return subprocess.run([sys.executable, "-m", "companion.cli", "report", *args], capture_output=True, text=True,
+                          timeout=300, env=env, cwd=ROOT)
+
+
+def write_pymavlink_tlog(path: Path) -> None:
+    """As MAVProxy writes a tlog: 8-byte big-endian epoch µs, then the packet; the autopilot is sysid 1."""
+    ap = mavutil.mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
+    with path.open("wb") as f:
+        def put(t: float, msg) -> None:
+            f.write(struct.pack(">Q", int(round((T0_EPOCH_S + t) * 1e6))) + msg.pack(ap))
+
+        for k in range(0, 801):  # 80 s at 10 Hz
+            t = k / 10.0
+            lat, lon = _ll(*own_at(t))
+            put(t, ap.global_position_int_encode(int(t * 1000), round(lat * 1e7), round(lon * 1e7), 0, 0, 200, 0, 0, 0))
+            put(t, ap.attitude_encode(int(t * 1000), 0.0, 0.0, 0.0, 0.0, 0.0, 0.0))
+            if k % 20 == 0:  # AIS every 2 s
+                slat, slon = _ll(*ship_at(t))
+                put(t, ap.ais_vessel_encode(**ais_vessel_fields(MMSI, slat, slon, 3.0, math.pi, math.pi,
+                                                                  dims=DIMS, name="TESTSHIP")))
+
+
+def _check_head_on_report(out: dict) -> None:
+    (e,) = out["encounters"]
+    assert e["target_id"] == MMSI
+    assert e["type"] in ("head-on", "head_on"), e
+    assert e["cpa_m"] == pytest.approx(10.0, abs=0.3)
+    assert e["t_cpa_s"] == pytest.approx(40.0, abs=0.6)
+    assert e["side"] == "starboard"  # passed starboard to starboard: a head-on violation
+    assert e["violation"] and not e["collision"]
+
+
+def test_report_on_a_tlog_written_by_pymavlink_alone(tmp_path):
+    log = tmp_path / "mavproxy.tlog"
+    write_pymavlink_tlog(log)
+    r = _run(str(log), "--json", str(tmp_path / "m.json"), "--html", str(tmp_path / "r.html"))
+    assert r.returncode == 0, r.stdout + r.stderr
+    out = json.loads((tmp_path / "m.json").read_text())
+    _check_head_on_report(out)
+    assert any("no decision records" in n for n in out["notes"])
+    assert "note: no decision records" in r.stdout
+    page = (tmp_path / "r.html").read_text()
+    assert page.count("data:image/png;base64,") == 2 and "What the log lacks" in page
+
+
+ST = {"Q": "Q", "B": "B", "L": "i", "f": "f", "I": "I", "H": "H"}
+
+
+def _df_fmt(type_id: int, name: str, fmt: str, cols: str) -> bytes:
+    length = 3 + struct.calcsize("<" + "".join(ST[c] for c in fmt))
+    return b"\xa3\x95\x80" + struct.pack("<BB4s16s64s", type_id, length, name.encode(), fmt.encode(), cols.encode())
+
+
+def _df_msg(type_id: int, fmt: str, *vals) -> bytes:
+    return b"\xa3\x95" + bytes([type_id]) + struct.pack("<" + "".join(ST[c] for c in fmt), *vals)
+
+
+def gps_time(epoch_s: float) -> tuple[int, int]:
+    """GPS week and ms of week of a UTC epoch time (18 leap seconds)."""
+    gs = epoch_s - 315_964_800.0 + 18.0
+    week = int(gs // 604_800)
+    return week, int(round((gs - week * 604_800) * 1000))
+
+
+def write_dataflash(path: Path, boot_s: float) -> None:
+    """A DataFlash log with GPS (Lat/Lng as int 1e-7 deg, Spd, GCrs) and ATT (Yaw, deg), TimeUS from boot."""
+    data = _df_fmt(130, "GPS", "QBIHLLff", "TimeUS,Status,GMS,GWk,Lat,Lng,Spd,GCrs")
+    data += _df_fmt(131, "ATT", "Qf", "TimeUS,Yaw")
+    for k in range(0, 401):  # 80 s at 5 Hz
+        t = k / 5.0
+        lat, lon = _ll(*own_at(t))
+        tu = int(round((boot_s + t) * 1e6))
+        week, ms = gps_time(T0_EPOCH_S + t)
+        data += _df_msg(130, "QBIHLLff", tu, 3, ms, week, round(lat * 1e7), round(lon * 1e7), 2.0, 0.0)
+        data += _df_msg(131, "Qf", tu, 0.0)
+    path.write_bytes(data)
+
+
+def test_report_on_a_dataflash_log_with_an_nmea_capture(tmp_path):
+    bin_log = tmp_path / "00000042.BIN"
+    write_dataflash(bin_log, boot_s=123.0)
+    cap = tmp_path / "ais.nmea"
+    lines = []
+    for k in range(0, 41):  # every 2 s, epoch-seconds column; the DataFlash log's GPS time says when it ran
+        t = 2.0 * k
+        slat, slon = _ll(*ship_at(t))
+        for s in position_report_sentences(MMSI, slat, slon, 3.0, math.pi, math.pi, nav_status=0):
+            lines.append(f"{T0_EPOCH_S + t:.3f} {s}")
+        if k == 0:
+            lines += [f"{T0_EPOCH_S:.3f} {s}" for s in static_report_sentences(MMSI, "TESTSHIP", *DIMS)]
+    cap.write_text("\n".join(lines) + "\n")
+    r = _run(str(bin_log), "--ais", str(cap), "--json", str(tmp_path / "m.json"))
+    assert r.returncode == 0, r.stdout + r.stderr
+    out = json.loads((tmp_path / "m.json").read_text())
+    _check_head_on_report(out)
+
+
+def test_report_errors_are_one_line(tmp_path):
+    r = _run(str(tmp_path / "nope.tlog"))
+    assert r.returncode == 2 and "no such file" in r.stderr and "Traceback" not in r.stderr
+    empty = tmp_path / "empty.tlog"
+    empty.write_bytes(b"")
+    r = _run(str(empty))
+    assert r.returncode == 2 and "no MAVLink messages" in r.stderr and r.stderr.count("\n") == 1
