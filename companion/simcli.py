@@ -32,6 +32,11 @@ def build_parser() -> argparse.ArgumentParser:
                    help="with --over-mavlink: run the vehicle and the daemon's clock K times faster (default 6)")
     p.add_argument("--output-mode", choices=("rc_override", "guided_velocity", "attitude_target"),
                    default="rc_override", help="with --over-mavlink: how the daemon drives the boat")
+    p.add_argument("--from-log", metavar="LOG", help="instead of SCENARIO: re-run a log's encounter (own start "
+                   "state and route, targets as their recorded tracks); see also --t0/--t1/--scenario-out")
+    p.add_argument("--t0", type=float, default=None, help="with --from-log: window start, s from the log's start")
+    p.add_argument("--t1", type=float, default=None, help="with --from-log: window end, s")
+    p.add_argument("--scenario-out", metavar="FILE", help="with --from-log: keep the scenario TOML it builds in FILE")
     p.add_argument("--quiet", action="store_true", help="no encounter table, summary only")
     p.add_argument("--list", action="store_true", help="list the shipped scenarios and exit")
     return p
@@ -46,6 +51,25 @@ def main(argv: list[str] | None = None) -> int:
             sc = load_scenario(name)
             print(f"{name:32s} {sc.description.splitlines()[0] if sc.description else ''}")
         return 0
+    if args.from_log:
+        if args.scenario:
+            print("companion sim: error: give a SCENARIO or --from-log LOG, not both", file=sys.stderr)
+            return 2
+        import tempfile
+
+        from companion.fromlog import scenario_from_log
+        from companion.reportcli import ReportError
+
+        out = Path(args.scenario_out) if args.scenario_out else Path(tempfile.mkdtemp(prefix="from-log-")) / "from_log.toml"
+        if not Path(args.from_log).is_file():
+            print(f"companion sim: --from-log {args.from_log}: no such file", file=sys.stderr)
+            return 2
+        try:
+            args.scenario = str(scenario_from_log(Path(args.from_log), out, args.t0, args.t1))
+        except (ReportError, ValueError) as exc:
+            print(f"companion sim: --from-log {args.from_log}: {exc}", file=sys.stderr)
+            return 2
+        print(f"scenario from {args.from_log}: {args.scenario}")
     if not args.scenario:
         build_parser().print_usage(sys.stderr)
         print("companion sim: error: a SCENARIO is required (see --list)", file=sys.stderr)

@@ -10,6 +10,7 @@ behaviour tagged union, 2-vectors, cross-field rules and references to method/bo
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -28,6 +29,7 @@ from .traffic import (
     Decide,
     RuleBreakerSpec,
     SinusoidalSpec,
+    TrackSpec,
     Traffic,
     VesselSpec,
     WaypointsSpec,
@@ -254,6 +256,12 @@ def _build_vessel(data, key: str) -> VesselSpec:
             raise _err(f"{key}.speed_mps", "must be > 0 for a rule_breaker")
     if isinstance(b, WaypointsSpec | SinusoidalSpec):
         _points(f"{key}.behaviour.waypoints", b.waypoints, 2 if b.loop else 1)
+    if isinstance(b, TrackSpec):
+        _points(f"{key}.behaviour.points", b.points)
+        if len(b.times_s) != len(b.points):
+            raise _err(f"{key}.behaviour.times_s", f"{len(b.times_s)} times for {len(b.points)} points")
+        if any(not math.isfinite(t) for t in b.times_s) or any(b2 <= b1 for b1, b2 in itertools.pairwise(b.times_s)):
+            raise _err(f"{key}.behaviour.times_s", "must be finite and strictly increasing")
     if isinstance(b, SinusoidalSpec) and b.amplitude_mps >= b.mean_mps:
         raise _err(f"{key}.behaviour.amplitude_mps", f"must be < mean_mps ({b.mean_mps}) so the speed stays > 0")
     if isinstance(b, ActiveSpec):

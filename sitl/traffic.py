@@ -108,8 +108,20 @@ class ActiveSpec:
     heading_tau_s: float = _p("s", 0.0, lo_open=True, default=1.0)
 
 
-BehaviourSpec = ConstantSpec | WaypointsSpec | SinusoidalSpec | RuleBreakerSpec | ActiveSpec
+@dataclass(frozen=True, kw_only=True)
+class TrackSpec:
+    """``kind = "track"``: a recorded track replayed — ``points`` [[x, y], ...] at ``times_s`` (scenario time,
+    increasing), linear between them; before the first time at the first point, after the last one on at the
+    last segment's velocity (``companion sim --from-log``)."""
+
+    kind: str = _choice("track", default="track")
+    times_s: tuple[float, ...]
+    points: tuple[tuple[float, ...], ...]
+
+
+BehaviourSpec = ConstantSpec | WaypointsSpec | SinusoidalSpec | RuleBreakerSpec | ActiveSpec | TrackSpec
 BEHAVIOUR_KINDS: dict[str, type] = {
+    "track": TrackSpec,
     "constant": ConstantSpec,
     "waypoints": WaypointsSpec,
     "sinusoidal": SinusoidalSpec,
@@ -386,8 +398,41 @@ class Active(Vessel):
         self.p = self.p + 0.5 * (v_old + self.v) * dt
 
 
+class RecordedTrack(Vessel):
+    """Moves exactly along a recorded track (`TrackSpec`): position interpolated in time."""
+
+    def __init__(self, spec: VesselSpec):
+        super().__init__(spec)
+        b: TrackSpec = spec.behaviour  # type: ignore[assignment]
+        self.times = np.asarray(b.times_s, dtype=float)
+        self.points = np.asarray(b.points, dtype=float).reshape(-1, 2)
+        self._place(0.0)
+
+    def _place(self, t_s: float) -> None:
+        t, pts = self.times, self.points
+        if len(t) == 1:
+            self.p, v = pts[0].copy(), np.zeros(2)
+        else:
+            k = int(np.clip(np.searchsorted(t, t_s, side="right") - 1, 0, len(t) - 2))
+            v = (pts[k + 1] - pts[k]) / (t[k + 1] - t[k])
+            self.p = pts[0].copy() if t_s < t[0] else pts[k] + v * (t_s - t[k])
+            if t_s < t[0]:
+                v = np.zeros(2)
+        u = float(math.hypot(v[0], v[1]))
+        if u > 1e-9:
+            self.psi = math.atan2(v[1], v[0])
+        self.u = self.u_d = u
+        self.psi_d = self.psi
+        self.v = v
+
+    def step(self, t_s: float, dt: float, world: World) -> None:
+        self._place(t_s + dt)
+
+
 def make_vessel(spec: VesselSpec, decide: Decide | None = None) -> Vessel:
     b = spec.behaviour
+    if isinstance(b, TrackSpec):
+        return RecordedTrack(spec)
     if b is None or isinstance(b, ConstantSpec):
         return ConstantVelocity(spec)
     if isinstance(b, SinusoidalSpec):

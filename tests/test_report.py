@@ -14,55 +14,18 @@ import sys
 from pathlib import Path
 
 import pytest
+from synthetic_logs import DIMS, MMSI, T0_EPOCH_S, own_at, ship_at, write_pymavlink_tlog
+from synthetic_logs import latlon as _ll
 
-os.environ.setdefault("MAVLINK20", "1")
-from pymavlink import mavutil  # noqa: E402
-
-from companion.core.geometry import ned_to_geodetic  # noqa: E402
-from sitl.ais_encode import ais_vessel_fields, position_report_sentences, static_report_sentences  # noqa: E402
+from sitl.ais_encode import position_report_sentences, static_report_sentences
 
 ROOT = Path(__file__).resolve().parent.parent
-ORIGIN = (59.9, 10.7, 0.0)
-MMSI = 257123000
-T0_EPOCH_S = 1_766_000_000.0
-DIMS = (6.0, 4.0, 2.0, 2.0)  # bow, stern, port, starboard: 10 m x 4 m
-
-
-def own_at(t: float) -> tuple[float, float]:
-    return 2.0 * t, 0.0
-
-
-def ship_at(t: float) -> tuple[float, float]:
-    return 200.0 - 3.0 * t, 10.0
-
-
-def _ll(n: float, e: float) -> tuple[float, float]:
-    lat, lon = ned_to_geodetic(n, e, ORIGIN)[:2]
-    return float(lat), float(lon)
 
 
 def _run(*args) -> subprocess.CompletedProcess:
     env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")]))
     return subprocess.run([sys.executable, "-m", "companion.cli", "report", *args], capture_output=True, text=True,
                           timeout=300, env=env, cwd=ROOT)
-
-
-def write_pymavlink_tlog(path: Path) -> None:
-    """As MAVProxy writes a tlog: 8-byte big-endian epoch µs, then the packet; the autopilot is sysid 1."""
-    ap = mavutil.mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
-    with path.open("wb") as f:
-        def put(t: float, msg) -> None:
-            f.write(struct.pack(">Q", int(round((T0_EPOCH_S + t) * 1e6))) + msg.pack(ap))
-
-        for k in range(0, 801):  # 80 s at 10 Hz
-            t = k / 10.0
-            lat, lon = _ll(*own_at(t))
-            put(t, ap.global_position_int_encode(int(t * 1000), round(lat * 1e7), round(lon * 1e7), 0, 0, 200, 0, 0, 0))
-            put(t, ap.attitude_encode(int(t * 1000), 0.0, 0.0, 0.0, 0.0, 0.0, 0.0))
-            if k % 20 == 0:  # AIS every 2 s
-                slat, slon = _ll(*ship_at(t))
-                put(t, ap.ais_vessel_encode(**ais_vessel_fields(MMSI, slat, slon, 3.0, math.pi, math.pi,
-                                                                  dims=DIMS, name="TESTSHIP")))
 
 
 def _check_head_on_report(out: dict) -> None:
