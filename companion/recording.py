@@ -53,6 +53,10 @@ PAYLOAD_HEADER = 0xA150  # 41296: the run's header JSON (local-use TUNNEL payloa
 PAYLOAD_NMEA = 0xA151  # one NMEA sentence as received
 PAYLOAD_NMEA_CONT = 0xA152  # continuation of a sentence longer than 128 bytes
 PAYLOAD_START = 0xA153  # what the run started with (route, origin, autopilot ids), JSON like the header
+PAYLOAD_OWN = 0xA154  # a simulated run's own state, exact (`OWN_STRUCT`)
+PAYLOAD_REPORT = 0xA155  # a simulated run's target report, exact (`REPORT_STRUCT`)
+OWN_STRUCT = struct.Struct("<qddddddqq")  # t_us, x, y, vn, ve, psi, r, pos_t_us, att_t_us (-1: None)
+REPORT_STRUCT = struct.Struct("<qqdddddddq8s")  # id, t_us, x, y, vn, ve, radius, heading, (spare), nav, source
 TUNNEL_BYTES = 128
 PREFIX = "companion"
 
@@ -268,6 +272,20 @@ class Recorder:
         msg = self._enc.debug_vect_encode(b"CA_TICK", int(t_us), 0.0, 0.0, 0.0)
         self._entry(self._ts(t_us), msg.pack(self._enc))
 
+    def own(self, t_us: int, own: Any) -> None:
+        """A simulated run's `OwnState`, bit for bit (float64)."""
+        none = -1
+        data = OWN_STRUCT.pack(int(own.t_us), own.x, own.y, own.vn, own.ve, own.psi, own.r,
+                               none if own.pos_t_us is None else int(own.pos_t_us),
+                               none if own.att_t_us is None else int(own.att_t_us))
+        self._entry(self._ts(t_us), self._tunnel(PAYLOAD_OWN, data))
+
+    def report(self, t_us: int, rep: Any) -> None:
+        """A simulated run's `TargetReport`, bit for bit (float64)."""
+        data = REPORT_STRUCT.pack(int(rep.target_id), int(rep.t_us), rep.x, rep.y, rep.vn, rep.ve, rep.radius,
+                                  rep.heading, 0.0, int(rep.nav_status), rep.source.encode()[:8])
+        self._entry(self._ts(t_us), self._tunnel(PAYLOAD_REPORT, data))
+
     def nmea(self, t_us: int, sentence: str | bytes) -> None:
         """One received NMEA line as TUNNEL chunks."""
         data = sentence.encode("ascii", errors="replace") if isinstance(sentence, str) else bytes(sentence)
@@ -427,3 +445,21 @@ def decode_targets(msgs: list[Any], n: int) -> list[dict[str, float]]:
         d["mmsi"] = int(d.pop("mmsi_hi")) * MMSI_SPLIT + int(d.pop("mmsi_lo"))
         out.append(d)
     return out
+
+
+def unpack_own(msg: Any):
+    """The `OwnState` of a PAYLOAD_OWN record."""
+    from companion.core.types import OwnState  # noqa: PLC0415
+
+    t, x, y, vn, ve, psi, r, pos_t, att_t = OWN_STRUCT.unpack(tunnel_text(msg)[:OWN_STRUCT.size])
+    return OwnState(t_us=t, x=x, y=y, vn=vn, ve=ve, psi=psi, r=r, pos_t_us=None if pos_t < 0 else pos_t,
+                    att_t_us=None if att_t < 0 else att_t)
+
+
+def unpack_report(msg: Any):
+    """The `TargetReport` of a PAYLOAD_REPORT record."""
+    from companion.core.types import TargetReport  # noqa: PLC0415
+
+    tid, t, x, y, vn, ve, radius, heading, _, nav, source = REPORT_STRUCT.unpack(tunnel_text(msg)[:REPORT_STRUCT.size])
+    return TargetReport(target_id=tid, t_us=t, x=x, y=y, vn=vn, ve=ve, radius=radius, heading=heading,
+                        nav_status=nav, source=source.rstrip(b"\0").decode())

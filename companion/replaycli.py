@@ -11,7 +11,7 @@ import json
 import sys
 from pathlib import Path
 
-from companion.flight_recorder import ReplayError, replay
+from companion.replay import ReplayError, replay
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -37,6 +37,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--t0", type=float, default=None, help="with --from-log: window start, s from the log's start")
     p.add_argument("--t1", type=float, default=None, help="with --from-log: window end, s")
     p.add_argument("--scenario-out", metavar="FILE", help="with --from-log: keep the scenario TOML it builds in FILE")
+    p.add_argument("--log-dir", metavar="DIR", default="logs",
+                   help="flight recorder: the run's .tlog goes into DIR (default logs/; lockstep: the exact inputs "
+                   "and decisions, replayable with companion replay; --over-mavlink: the daemon's log)")
+    p.add_argument("--no-log", action="store_true", help="do not record")
     p.add_argument("--quiet", action="store_true", help="no encounter table, summary only")
     p.add_argument("--list", action="store_true", help="list the shipped scenarios and exit")
     return p
@@ -147,8 +151,19 @@ def _run_one(scenario, args, seed):
             bar.update(round(t_s - last[0]))
             last[0] = round(t_s)
 
+    recording = None
+    if not args.no_log:
+        from companion.flight_recorder import open_sim_recording
+
+        recording = open_sim_recording(args.log_dir, scenario, scenario.own_method_config(), args.method, seed,
+                                       scenario.make_route(), scenario.own.id)
     try:
-        return run_lockstep(scenario, args.method, seed, duration_s=args.duration, progress=progress)
+        return run_lockstep(scenario, args.method, seed, duration_s=args.duration, progress=progress,
+                            tap=recording)
     finally:
         if bar is not None:
             bar.close()
+        if recording is not None:
+            recording.rec.close()
+            print(f"log: {recording.rec.path} ({recording.rec.counts.bytes} bytes, "
+                  f"{recording.rec.counts.decisions} decisions)")

@@ -20,7 +20,7 @@ import numpy as np
 from companion.analysis.runlog import RunLog, VesselTrack
 from companion.config import MethodConfig, load_boat, load_method
 from companion.core.guidance import Route
-from companion.core.pipeline import MODES, Decision, Pipeline
+from companion.core.pipeline import MODES, Decision, Pipeline, track_and_step
 from companion.core.tracker import Tracker
 from companion.core.types import US, OwnState, TargetSet, ThrusterCommand
 
@@ -68,8 +68,12 @@ def run_lockstep(
     duration_s: float | None = None,
     progress: Callable[[float], None] | None = None,
     stop_at_goal: bool = True,
+    tap: Callable[[str, int, object], None] | None = None,
 ) -> RunLog:
-    """Run ``scenario`` with avoidance ``method`` (tvo | vo | vo-colregs); returns the sampled RunLog."""
+    """Run ``scenario`` with avoidance ``method`` (tvo | vo | vo-colregs); returns the sampled RunLog.
+
+    ``tap(kind, t_us, record)`` (a flight recorder) sees every tick's inputs — "report" (each
+    `TargetReport`), "own" (the `OwnState`), then "tick" — and every avoidance "decision" (`Diagnostics`)."""
     if method not in MODES:
         raise ValueError(f"method: {method!r} is not one of {', '.join(MODES)}")
     wall0 = time.perf_counter()
@@ -106,10 +110,7 @@ def run_lockstep(
     sensors, traffic, environment = world.sensors, world.traffic, world.environment
     observe, own_state = sensors.observe, sensors.own_state
     traffic_reports, traffic_step = traffic.reports, traffic.step
-    tracker_report = tracker.report
-    avoidance_due, pipeline_step = pipeline.avoidance_due, pipeline.step
     boat_state, boat_step = boat.state, boat.step
-    no_targets = TargetSet.empty()  # between avoidance ticks the pipeline does not look at the targets
     env_on = environment.cfg.enabled
     zero_current, zero_tau = (0.0, 0.0), (0.0, 0.0, 0.0)  # what a disabled Environment returns, as tuples
     stop = stop_at_goal and not scenario.route_loop
@@ -118,18 +119,21 @@ def run_lockstep(
         x, y, psi, vn, ve, r = boat_state()
         observe(t_us, (x, y), (vn, ve), psi, r)
         own = own_state(t_us)
-        for rep in traffic_reports(t_us):
-            tracker_report(rep)
-        if own is not None:
-            due = avoidance_due(t_us)
-            if due:
-                tracker.drop_stale(t_us)
-            targets = tracker.predict(t_us) if due else no_targets
-            tick = pipeline_step(own, targets)
+        reports = traffic_reports(t_us)
+        if tap is not None:
+            for rep in reports:
+                tap("report", t_us, rep)
+            if own is not None:
+                tap("own", t_us, own)
+            tap("tick", t_us, None)
+        tick = track_and_step(pipeline, tracker, own, reports, t_us)
+        if tick is not None:
             command = tick.command
             u_c, psi_c = tick.u_c, tick.psi_c
-            if due:
+            if tick.diagnostics.avoidance_ran:
                 d = tick.diagnostics
+                if tap is not None:
+                    tap("decision", t_us, d)
                 boxed = d.boxed_in
                 mu_row[:] = np.nan
                 for tid, mu in zip(d.target_ids.tolist(), d.mu_comp.tolist(), strict=True):

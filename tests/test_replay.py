@@ -95,3 +95,20 @@ def test_replay_errors_are_one_line(tmp_path):
     bare.write_bytes(b"")
     r = _companion("replay", str(bare))
     assert r.returncode == 2 and "no companion header" in r.stderr and "Traceback" not in r.stderr
+
+
+def test_lockstep_run_records_and_replays_bit_exact(tmp_path):
+    logs = tmp_path / "logs"
+    r = subprocess.run([sys.executable, "-m", "companion.cli", "sim", "fig08_head_on", "--duration", "45",
+                        "--log-dir", str(logs), "--quiet"], capture_output=True, text=True, timeout=600, env=_env(),
+                       cwd=ROOT)
+    assert r.returncode == 0, r.stdout + r.stderr
+    (log,) = logs.glob("sim-*.tlog")
+    same = _companion("replay", str(log), "--check", "--json", str(tmp_path / "same.json"))
+    assert same.returncode == 0, same.stdout + same.stderr
+    res = json.loads((tmp_path / "same.json").read_text())
+    assert res["bit_exact"] and res["equal"] == res["decisions_recorded"] >= 400  # 10 Hz over 45 s
+    other = _companion("replay", str(log), "--check", "--set", "tvo.kappa_s=40", "--json", str(tmp_path / "k.json"))
+    assert other.returncode == 1
+    k = json.loads((tmp_path / "k.json").read_text())
+    assert k["differing"] > 0 and k["first_diff"]["tick_t_us"] > 0

@@ -348,3 +348,20 @@ class Pipeline:
             }
         )
         return Tick(command=out.command, u_c=d.u_c, psi_c=d.psi_c, diagnostics=diag)
+
+
+def track_and_step(pipeline: Pipeline, tracker, own: OwnState | None, reports, t_us: int) -> Tick | None:
+    """One lockstep tick (the simulator and the replay of a simulated run): the reports go into the tracker;
+    with an own state, `Pipeline.step` — the targets, stale ones dropped, predicted to ``t_us`` only when the
+    avoidance is due (between avoidance ticks the pipeline does not look at them). None without own state."""
+    for rep in reports:
+        tracker.report(rep)
+    if own is None:
+        return None
+    due = pipeline.avoidance_due(t_us)
+    if due:
+        tracker.drop_stale(t_us)
+    return pipeline.step(own, tracker.predict(t_us) if due else _NO_TARGETS)
+
+
+_NO_TARGETS = TargetSet.empty()
