@@ -59,6 +59,9 @@ class ReplayResult:
     differing: int = 0
     damage: str | None = None
     changed: dict[str, Any] = field(default_factory=dict)
+    header: dict[str, Any] = field(default_factory=dict)
+    method_cfg: Any = None  # the (changed) method configuration replayed
+    boat_cfg: Any = None
     recorded: list[tuple[int, np.ndarray]] = field(default_factory=list)  # (t_us, float32 record)
     replayed: list[tuple[int, np.ndarray]] = field(default_factory=list)
 
@@ -211,9 +214,13 @@ def replay(paths: list[str | Path], sets: Iterable[str] = ()) -> ReplayResult:
         raise ReplayError(f"{paths[0]}: the header lacks the daemon/method/boat configuration text")
     docs, changed = apply_sets({k: texts[k] for k in ("daemon", "method", "boat")}, sets)
     t0 = first.t0_epoch_us
-    res = ReplayResult(changed=changed, damage=next((r.damage for r in reads if r.damage), None))
+    res = ReplayResult(changed=changed, damage=next((r.damage for r in reads if r.damage), None),
+                       header=first.header)
     with tempfile.TemporaryDirectory(prefix="companion-replay-") as tmp:
         cfg = _write_configs(docs, texts, Path(tmp))
+        from companion.config import load_boat, load_method  # noqa: PLC0415
+
+        res.method_cfg, res.boat_cfg = load_method(cfg.method), load_boat(cfg.boat)
         clock = {"t_us": 0}
         daemon = Daemon(cfg, clock_ns=lambda: clock["t_us"] * 1000, time_scale=1.0, out=lambda s: None)
         rx = {"t_us": 0}
@@ -359,7 +366,8 @@ def _replay_sim(reads, sets: Iterable[str]) -> ReplayResult:
     pipeline = Pipeline(method, boat, Route(np.array(start["route"], dtype=float), loop=bool(start["loop"])),
                         mode=hdr["mode"])
     tracker = Tracker(method.tracker, own_id=int(start["own_id"]))
-    res = ReplayResult(changed=changed, damage=next((r.damage for r in reads if r.damage), None))
+    res = ReplayResult(changed=changed, damage=next((r.damage for r in reads if r.damage), None), header=hdr,
+                       method_cfg=method, boat_cfg=boat)
     recorded, replayed = [], []
     own, reports = None, []
     cur = None

@@ -24,6 +24,8 @@ def build_parser() -> argparse.ArgumentParser:
                     help="exit 1 unless every decision equals the recorded one byte for byte")
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                     help="what-if: change a method parameter (tvo.kappa_s=30), or boat.KEY / daemon.KEY; repeatable")
+    ap.add_argument("--no-rerun", action="store_true",
+                    help="with --set: compare the decisions only (no closed-loop re-run for CPA and verdicts)")
     ap.add_argument("--json", metavar="FILE", help="write the comparison as JSON to FILE ('-': stdout)")
     return ap
 
@@ -50,8 +52,21 @@ def main(argv: list[str] | None = None) -> int:
               f"{d.recorded!r}, replayed {d.replayed!r}")
     else:
         print("bit-exact: every decision equals the recorded one byte for byte")
+    out = res.to_dict()
+    if res.changed and not args.no_rerun:
+        from companion.whatif import format_what_if, what_if
+
+        print("what-if: running the encounter in closed loop before and after ...", flush=True)
+        try:
+            wi = what_if(Path(args.logs[0]), res.header, res.method_cfg,
+                         res.boat_cfg if any(k.startswith("boat.") for k in res.changed) else None)
+        except Exception as exc:  # noqa: BLE001 - the decision comparison above stands; say why this part failed
+            print(f"companion replay: what-if re-run failed: {type(exc).__name__}: {exc}", file=sys.stderr)
+        else:
+            print(format_what_if(wi))
+            out["what_if"] = wi
     if args.json:
-        text = json.dumps(res.to_dict(), indent=1)
+        text = json.dumps(out, indent=1, default=float)
         if args.json == "-":
             print(text)
         else:

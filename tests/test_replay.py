@@ -33,7 +33,7 @@ def _companion(*args, timeout=300) -> subprocess.CompletedProcess:
 
 @pytest.fixture(scope="module")
 def recorded_run(tmp_path_factory) -> Path:
-    """A 30 s (vehicle time) head-on run at paper scale, recorded into a log directory."""
+    """A 70 s (vehicle time) head-on run at paper scale (TVO acts from ~32 s), recorded into a log directory."""
     tmp = tmp_path_factory.mktemp("rec")
     port = free_udp_port()
     cfg = tmp / "daemon.toml"
@@ -43,7 +43,7 @@ def recorded_run(tmp_path_factory) -> Path:
                             "--duration", "120"], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
                            env=_env(), cwd=ROOT)
     try:
-        run = _companion("run", "--config", str(cfg), "--time-scale", str(K), "--duration", "30",
+        run = _companion("run", "--config", str(cfg), "--time-scale", str(K), "--duration", "70",
                          "--log-dir", str(tmp / "logs"), timeout=400)
     finally:
         veh.terminate()
@@ -73,6 +73,11 @@ def test_what_if_another_kappa_names_the_first_difference(recorded_run, tmp_path
     fd = res["first_diff"]
     assert fd["field"] != "count" and fd["recorded"] != fd["replayed"]
     assert f"first difference at t = {fd['tick_t_us'] / 1e6:.6f} s" in r.stdout and fd["field"] in r.stdout
+    # and in closed loop (the log's encounter simulated before and after): the head-on target, both times
+    wi = res["what_if"]
+    assert wi["simulated"].startswith("the log's encounter") and [t["target"] for t in wi["targets"]] == [2]
+    before, after = wi["targets"][0]["before"], wi["targets"][0]["after"]
+    assert before is not None and after is not None and before["cpa_m"] != after["cpa_m"]
 
 
 def test_the_log_holds_what_the_issue_lists(recorded_run):
@@ -112,3 +117,6 @@ def test_lockstep_run_records_and_replays_bit_exact(tmp_path):
     assert other.returncode == 1
     k = json.loads((tmp_path / "k.json").read_text())
     assert k["differing"] > 0 and k["first_diff"]["tick_t_us"] > 0
+    (row,) = k["what_if"]["targets"]  # the scenario re-run with its seed, κ 20 s and 40 s
+    assert row["before"]["type"] == "head-on" and row["before"]["side"] == "port"
+    assert row["after"]["cpa_m"] != row["before"]["cpa_m"]
