@@ -100,6 +100,10 @@ def add_arguments(ap) -> None:
                     help="write the step pacing (sim rate, late steps, lag p99/max; sitl/pacing.py) as JSON at exit")
     ap.add_argument("--print-state", type=nonneg_float, default=0.0, metavar="SECONDS",
                     help="print the true state as a JSON line every SECONDS of simulated time")
+    ap.add_argument("--log-dir", metavar="DIR", default="logs",
+                    help="flight recorder: every MAVLink message in and out as a .tlog in DIR (default logs/; "
+                         "simulation time; the endpoint's index in the timestamp's low bits)")
+    ap.add_argument("--no-log", action="store_true", help="do not write the vehicle's .tlog")
     ap.add_argument("--signing-key", metavar="FILE",
                     help="MAVLink2 signing with the 32-byte key in FILE (raw or 64 hex characters, mode 0600): "
                          "everything sent is signed, unsigned frames are rejected (except RADIO_STATUS)")
@@ -141,6 +145,8 @@ def run_vehicle(args) -> int:
                            speedup=args.speedup, dt=dt, legacy=args.legacy_firmware,
                            ais_udp=list(args.ais_udp or []), print_state_s=args.print_state,
                            wait_driven=args.start_when_driven, record=args.record, signing_key=key,
+                           log_dir=None if args.no_log else args.log_dir,
+                           log_header={"scenario": args.scenario, "seed": args.seed},
                            signing_link_id=args.signing_link_id, sysid_enforce=bool(args.sysid_enforce))
 
     from .vehicle_failsafe import EkfModel, parse_ekf_lost

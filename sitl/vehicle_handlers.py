@@ -79,6 +79,8 @@ class InboundHandlers:
     def _handle(self, ep: _Endpoint, msg) -> None:
         t = msg.get_type()
         self.counts[t] = self.counts.get(t, 0) + 1
+        if self.flight_log is not None and t != "BAD_DATA":
+            self.flight_log.received(self._log_t_us(self.endpoints.index(ep)), msg)
         if t == "BAD_DATA":
             reason = bad_data_reason(msg)
             if reason is not None and reason != "bad_data":

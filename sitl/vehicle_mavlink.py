@@ -77,7 +77,8 @@ class VehicleServer(InboundHandlers):
     def __init__(self, world: World, endpoints: Sequence[str], *, speedup: float = 1.0, dt: float = 0.02,
                  legacy: bool = False, ais_udp: Sequence[tuple[str, int]] = (), print_state_s: float = 0.0,
                  out: Callable[[str], None] | None = None, wait_driven: bool = False, record: str | None = None,
-                 signing_key: bytes | None = None, signing_link_id: int = 0, sysid_enforce: bool = True):
+                 signing_key: bytes | None = None, signing_link_id: int = 0, sysid_enforce: bool = True,
+                 log_dir: str | None = None, log_header: dict | None = None):
         if speedup <= 0 or dt <= 0:
             raise ValueError("speedup and dt must be > 0")
         self.world = world
@@ -112,6 +113,9 @@ class VehicleServer(InboundHandlers):
         self._meas = None  # the sensor model's latest samples (VehicleTruth), None: report the truth
         self.record_path = record
         self._recorder = None
+        self.log_dir = log_dir  # flight recorder (companion/recording.py): every message in and out, as a tlog
+        self.log_header = dict(log_header or {})
+        self.flight_log = None
         self._next_record = 0.0
         for mid in STREAMED:
             self.intervals[mid] = DEFAULT_INTERVAL_S
@@ -140,6 +144,8 @@ class VehicleServer(InboundHandlers):
                 setup_signing(conn, self._signing_key, self.signing_link_id, self._count_rejected,
                               allow_unsigned=lambda _mav, msg_id: msg_id == mav.MAVLINK_MSG_ID_RADIO_STATUS)
             self.endpoints.append(_Endpoint(url, conn))
+        if self.log_dir is not None:
+            self._open_flight_log()
         if self.ais_udp:
             self._ais_sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         if self.record_path:
@@ -149,7 +155,26 @@ class VehicleServer(InboundHandlers):
         if not self.wait_driven:
             self._start_world()
 
+    def _open_flight_log(self) -> None:
+        """The vehicle's own tlog: received and sent messages on simulation time (µs), the endpoint's index in
+        the timestamp's two low bits as MAVProxy writes its link number (so a message broadcast on two links is
+        two entries); the header names the scenario and the vehicle's options."""
+        from companion.recording import Recorder, RecorderConfig, git_commit, software_version
+
+        header = {"software": "usv-companion", "version": software_version(), "git": git_commit(),
+                  "kind": "sitl vehicle", "time_scale": self.speedup, "endpoints": self.urls, **self.log_header}
+        rec = self.flight_log = Recorder(RecorderConfig(log_dir=self.log_dir, prefix="vehicle"), header,
+                                         sysid=self.sysid, compid=self.compid)
+        for i, ep in enumerate(self.endpoints):
+            ep.conn.mav.set_send_callback(lambda msg, i=i: rec.sent(self._log_t_us(i), msg))
+
+    def _log_t_us(self, link: int) -> int:
+        return (int(self.t * 1e6) & ~3) | (link & 3)
+
     def close(self) -> None:
+        if self.flight_log is not None:
+            self.flight_log.close()
+            self.flight_log = None
         if self._recorder is not None:
             self._recorder.close()
             self._recorder = None

@@ -187,3 +187,25 @@ def test_sigkilled_recorder_leaves_a_log_readable_up_to_its_last_second(tmp_path
     got = [ts - res.t0_epoch_us for ts, _ in res.entries]
     assert got == list(range(len(got)))  # in order, nothing invented
     assert len(got) >= written_a_second_before
+
+
+@pytest.mark.interop
+def test_sitl_vehicle_records_what_it_receives_and_sends(tmp_path):
+    from sitl.vehicle import VehicleProcess
+
+    with VehicleProcess("--log-dir", str(tmp_path), "--speedup", "2") as v:
+        client = mavutil.mavlink_connection(v.url(), source_system=255, source_component=190)
+        try:
+            got = client.recv_match(type="HEARTBEAT", blocking=True, timeout=60)
+            assert got is not None, v.lines
+            for _ in range(5):
+                client.mav.heartbeat_send(mavutil.mavlink.MAV_TYPE_GCS, mavutil.mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+                time.sleep(0.2)
+        finally:
+            client.close()
+    (log,) = tmp_path.glob("vehicle-*.tlog")
+    res = read_tlog(log)
+    assert res.damage is None and res.header["kind"] == "sitl vehicle"
+    src = {(m.get_srcSystem(), m.get_type()) for _, m in res.entries}
+    assert (1, "HEARTBEAT") in src and (1, "GLOBAL_POSITION_INT") in src  # what it sent
+    assert (255, "HEARTBEAT") in src  # what it received
