@@ -163,7 +163,7 @@ def _nominal_cpa(sc, v):
     return float(np.hypot(*(p + w * t))), t
 
 
-@pytest.mark.parametrize("name", [n for n in EXPECTED if n not in ("fig12_star", "fig13_active_four")])
+@pytest.mark.parametrize("name", sorted(n for n in EXPECTED if n not in ("fig12_star", "fig13_active_four")))
 def test_scripted_targets_are_on_collision_courses(name):
     """Every straight-line target would come within r_R + r_o + margin of the unswerving own ship."""
     sc = load_scenario(name)
