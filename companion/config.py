@@ -8,6 +8,7 @@ Angles are stored in degrees in files (``*_deg``) and exposed in radians by prop
 from __future__ import annotations
 
 import dataclasses
+import importlib.resources
 import math
 import tomllib
 import types
@@ -16,7 +17,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-CONFIG_DIR = Path(__file__).resolve().parent.parent / "config"
+# the shipped configuration (method, boats, scenarios): package data, found through importlib.resources — in a
+# checkout companion/configs is a symlink to the repository's config/, in an installed wheel a directory
+CONFIG_DIR = Path(str(importlib.resources.files("companion") / "configs")).resolve()
 
 
 class ConfigError(ValueError):

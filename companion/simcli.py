@@ -54,6 +54,11 @@ def main(argv: list[str] | None = None) -> int:
     from sitl.scenario import ScenarioError, list_scenarios, load_scenario
 
     if args.list:
+        if not list_scenarios():
+            from sitl.scenario import SCENARIO_DIR
+
+            print(f"companion sim: no scenarios in {SCENARIO_DIR} (a broken install?)", file=sys.stderr)
+            return 2
         for name in list_scenarios():
             sc = load_scenario(name)
             print(f"{name:32s} {sc.description.splitlines()[0] if sc.description else ''}")
