@@ -137,9 +137,9 @@ def _wake_delay_p99_ms(n: int) -> float:
 def calibrate(scenario, method: str = "tvo", *, n_ticks: int = 300, n_decide: int = 100,
               n_steps: int = 300, n_sleeps: int = 300) -> Calibration:
     """Measure now; see the module docstring. Takes ~1-3 s of wall time."""
-    from companion.core import jit
+    from companion.warmup import warm_up
 
-    jit.warm_up()
+    warm_up()
     w0 = time.perf_counter()
     tick_ms, decide_ms, control_hz, avoid_hz = _time_daemon(scenario, method, n_ticks, n_decide)
     step_ms = _time_vehicle(scenario, method, n_steps)

@@ -121,12 +121,12 @@ class TrackSpec:
 
 BehaviourSpec = ConstantSpec | WaypointsSpec | SinusoidalSpec | RuleBreakerSpec | ActiveSpec | TrackSpec
 BEHAVIOUR_KINDS: dict[str, type] = {
-    "track": TrackSpec,
     "constant": ConstantSpec,
     "waypoints": WaypointsSpec,
     "sinusoidal": SinusoidalSpec,
     "rule_breaker": RuleBreakerSpec,
     "active": ActiveSpec,
+    "track": TrackSpec,
 }
 
 

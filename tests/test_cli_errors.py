@@ -26,8 +26,9 @@ ROVER = (CONFIG_DIR / "rover.toml").read_text()
 def _config(tmp: Path, name: str = "run.toml", *, connection: str | None = None, ais_port: int | None = None,
             ais_host: str = "127.0.0.1") -> Path:
     """rover.toml with our own connection string / AIS port (free ports unless given)."""
-    text = ROVER.replace('connection = "udpin:0.0.0.0:14551"',
-                         f'connection = "{connection or f"udpin:127.0.0.1:{free_udp_port()}"}"')
+    text, n = re.subn(r'(?m)^connection = "[^"]*"', f'connection = "{connection or f"udpin:127.0.0.1:{free_udp_port()}"}"',
+                      ROVER)
+    assert n == 1, "rover.toml's [mavlink] connection line moved"
     text = re.sub(r'(?m)^udp_host = .*$', f'udp_host = "{ais_host}"', text)
     text = re.sub(r'(?m)^udp_port = .*$', f"udp_port = {ais_port if ais_port is not None else free_udp_port()}",
                   text)
