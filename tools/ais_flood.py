@@ -129,9 +129,10 @@ def _cpu_s(pid: int) -> float:
 
 
 class _Proc:
-    def __init__(self, args: list[str], cwd: Path):
+    def __init__(self, args: list[str], cwd: Path, nice: int | None = None):
+        pre = (lambda: os.nice(nice)) if nice else None
         self.p = subprocess.Popen(args, cwd=cwd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-                                  bufsize=1, env={**os.environ, "PYTHONUNBUFFERED": "1"})
+                                  bufsize=1, env={**os.environ, "PYTHONUNBUFFERED": "1"}, preexec_fn=pre)
         self.lines: list[str] = []
         self._t = threading.Thread(target=self._read, daemon=True)
         self._t.start()
@@ -199,7 +200,8 @@ interval_s = 1.0
 
 def flood_run(duration_s: float, rate: float, n_mmsi: int, *, per_datagram: int = 1, packed: float = 0.0,
               traffic: list[list[str]] | None = None, workdir: Path | None = None, extra_ais: str = "",
-              start_timeout_s: float = 60.0, profile: str | None = None, max_tracks: int | None = None) -> dict:
+              start_timeout_s: float = 60.0, profile: str | None = None, max_tracks: int | None = None,
+              daemon_nice: int | None = None) -> dict:
     """One run of vehicle + daemon with the flood for ``duration_s`` (wall = daemon time); the daemon's
     ``--stats`` numbers plus what was sent and the last status line's target count."""
     tmp = Path(workdir) if workdir else Path(tempfile.mkdtemp(prefix="ais_flood_"))
@@ -223,7 +225,8 @@ def flood_run(duration_s: float, rate: float, n_mmsi: int, *, per_datagram: int 
     if traffic is None and rate > 0:
         traffic = make_traffic(n_mmsi, int(duration_s) + 2)
     prof = ["-m", "cProfile", "-o", str(Path(profile).resolve())] if profile else []
-    daemon = _Proc([py, *prof, "-m", "companion.cli", "run", "--config", str(cfg), "--stats", str(stats_path)], tmp)
+    daemon = _Proc([py, *prof, "-m", "companion.cli", "run", "--config", str(cfg), "--stats", str(stats_path)], tmp,
+                   nice=daemon_nice)
     flood = None
     try:
         if not daemon.wait_for("companion: route", start_timeout_s):
@@ -365,9 +368,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--json", metavar="FILE")
     ap.add_argument("--profile", metavar="FILE", help="run the flooded daemon under cProfile, stats to FILE")
     ap.add_argument("--max-tracks", type=int, default=None, help="the method's tracker.max_tracks (default: as is)")
+    ap.add_argument("--daemon-nice", type=int, default=None,
+                    help="run the daemon at this nice increment (the shipped service unit: Nice=-5; needs root)")
     ap.add_argument("--ais", default="", help="extra [ais] lines for the daemon, e.g. 'poll_budget_ms = 1.0'")
     args = ap.parse_args(argv)
-    out: dict = {"cores": os.cpu_count(), "loadavg_before": os.getloadavg()[0]}
+    out: dict = {"cores": os.cpu_count(), "loadavg_before": os.getloadavg()[0], "daemon_nice": args.daemon_nice}
     if not args.no_micro:
         out["micro"] = m = micro()
         print("per report, µs: " + ", ".join(f"{k[:-3]} {v:.3g}" for k, v in m.items() if k.endswith("_us")))
@@ -379,7 +384,7 @@ def main(argv: list[str] | None = None) -> int:
     for name, rate, packed in runs:
         s = flood_run(args.duration, rate, args.mmsis, per_datagram=args.lines_per_datagram, packed=packed,
                       profile=args.profile if rate or packed else None, max_tracks=args.max_tracks,
-                      extra_ais=args.ais.replace(";", "\n"))
+                      extra_ais=args.ais.replace(";", "\n"), daemon_nice=args.daemon_nice)
         out[name] = s
         print(f"{name}: loop {s['loop_hz']:.1f} Hz over {s['run_s']:.1f} s ({s['ticks']} ticks), overruns "
               f"{s['overruns']}, max tick {s['max_tick_ms']:.1f} ms, daemon CPU {100 * s['daemon_cpu_fraction']:.0f} % "
@@ -387,7 +392,8 @@ def main(argv: list[str] | None = None) -> int:
               f"{s['sent_reports']} reports in {s['sent_datagrams']} datagrams + {s['sent_packed']} packed; status "
               f"loop Hz {s['status_loop_hz'][-5:]}")
     out["loadavg_after"] = os.getloadavg()[0]
-    print(f"{out['cores']} cores, load average {out['loadavg_before']:.2f} -> {out['loadavg_after']:.2f}")
+    print(f"{out['cores']} cores, load average {out['loadavg_before']:.2f} -> {out['loadavg_after']:.2f}"
+          + (f", daemon at nice {args.daemon_nice}" if args.daemon_nice else ""))
     if args.json:
         Path(args.json).parent.mkdir(parents=True, exist_ok=True)
         Path(args.json).write_text(json.dumps(out, indent=1))

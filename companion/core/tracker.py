@@ -87,7 +87,7 @@ class Track:
 
 def _cpa_distance(pn, pe, vn, ve, horizon_s: float):
     """Distance at the closest point of approach within [0, horizon_s] for relative positions (pn, pe) and
-    velocities (vn, ve): arrays of targets, or floats."""
+    velocities (vn, ve), arrays over targets (``Tracker._make_room`` writes the same for one in scalars)."""
     vv = vn * vn + ve * ve
     t = np.clip(-(pn * vn + pe * ve) / np.maximum(vv, 1e-12), 0.0, horizon_s)
     return np.hypot(pn + vn * t, pe + ve * t)
@@ -246,7 +246,9 @@ class Tracker:
         pn, pe = float(rep.x) - rn, float(rep.y) - re_
         vn = (float(rep.vn) if vel_known else 0.0) - rvn
         ve = (float(rep.ve) if vel_known else 0.0) - rve
-        d_new = float(_cpa_distance(pn, pe, vn, ve, self.cfg.cap_horizon_s))
+        vv = vn * vn + ve * ve  # the CPA distance of _cpa_distance, for one target in scalars
+        t_cpa = min(max(-(pn * vn + pe * ve) / max(vv, 1e-12), 0.0), self.cfg.cap_horizon_s)
+        d_new = math.hypot(pn + vn * t_cpa, pe + ve * t_cpa)
         if (d_new, math.hypot(pn, pe)) >= (d_worst, r_worst):
             return False
         del self.tracks[worst_id]

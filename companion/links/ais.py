@@ -418,7 +418,8 @@ class AISLink:
 
     def _log_drops(self, t_rx_us: int) -> None:
         """A WARNING at most once a minute while lines are being dropped."""
-        n = sum(self.dropped.values())
+        st = getattr(self.source, "stats", None)
+        n = st.get("budget", 0) + st.get("kernel_dropped", 0) if st else 0
         t_last, n_last = self._drop_logged
         if n > n_last and (n_last == 0 or t_rx_us - t_last >= LOG_INTERVAL_US or t_rx_us < t_last):
             self._drop_logged = (t_rx_us, n)
