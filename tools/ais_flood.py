@@ -231,12 +231,13 @@ def flood_run(duration_s: float, rate: float, n_mmsi: int, *, per_datagram: int 
     try:
         if not daemon.wait_for("companion: route", start_timeout_s):
             raise RuntimeError("the daemon did not start:\n" + "\n".join(daemon.lines[-30:]))
-        cpu0, wall0 = _cpu_s(daemon.p.pid), time.monotonic()
+        cpu0, wall0, own0 = _cpu_s(daemon.p.pid), time.monotonic(), time.process_time()
         if rate > 0 or packed > 0:
             flood = Flood(aport, traffic or [], rate, per_datagram, packed)
             flood.start()
         time.sleep(duration_s)
-        cpu = (_cpu_s(daemon.p.pid) - cpu0) / (time.monotonic() - wall0)
+        wall = time.monotonic() - wall0
+        cpu, sender_cpu = (_cpu_s(daemon.p.pid) - cpu0) / wall, (time.process_time() - own0) / wall
     finally:
         if flood is not None:
             flood.stop_event.set()
@@ -254,6 +255,7 @@ def flood_run(duration_s: float, rate: float, n_mmsi: int, *, per_datagram: int 
     out["sent_packed"] = flood.sent_packed if flood else 0
     out["daemon_exit"] = rc
     out["daemon_cpu_fraction"] = cpu  # CPU seconds per wall second over the window (1.0 = one core)
+    out["sender_cpu_fraction"] = sender_cpu  # this process (the flood sender thread), the same way
     out["daemon_tail"] = daemon.lines[-8:]
     return out
 
@@ -388,7 +390,7 @@ def main(argv: list[str] | None = None) -> int:
         out[name] = s
         print(f"{name}: loop {s['loop_hz']:.1f} Hz over {s['run_s']:.1f} s ({s['ticks']} ticks), overruns "
               f"{s['overruns']}, max tick {s['max_tick_ms']:.1f} ms, daemon CPU {100 * s['daemon_cpu_fraction']:.0f} % "
-              f"of a core, targets {s['targets_last_status']}, sent "
+              f"of a core (sender {100 * s['sender_cpu_fraction']:.0f} %), targets {s['targets_last_status']}, sent "
               f"{s['sent_reports']} reports in {s['sent_datagrams']} datagrams + {s['sent_packed']} packed; status "
               f"loop Hz {s['status_loop_hz'][-5:]}")
     out["loadavg_after"] = os.getloadavg()[0]

@@ -117,9 +117,8 @@ class AISUdpSource(LineSource):
     def closed(self) -> bool:
         return self._sock is None
 
-    def _recv(self) -> bytes:
-        if not self._ovfl:
-            return self._sock.recv(65535)
+    def _recv_counting_drops(self) -> bytes:
+        """recv, and the kernel's cumulative drop count from the datagram's SO_RXQ_OVFL ancillary data."""
         data, anc, _flags, _addr = self._sock.recvmsg(65535, 64)
         for level, kind, payload in anc:
             if level == socket.SOL_SOCKET and kind == SO_RXQ_OVFL and len(payload) >= 4:
@@ -135,13 +134,18 @@ class AISUdpSource(LineSource):
         lines: list[bytes] = []
         nbytes = n_dgrams = dropped = 0
         room = 1 << 62 if max_lines is None else max(0, int(max_lines))
-        recv = self._recv
+        sock = self._sock
+        first = self._ovfl  # the drop count is cumulative: reading it with a poll's first datagram is enough
         for _ in range(self.max_datagrams):
             if nbytes >= self.max_bytes:
                 self.stats["byte_cap"] += 1  # not a loss: the rest is read at the next poll
                 break
             try:
-                data = recv()
+                if first:
+                    first = False
+                    data = self._recv_counting_drops()
+                else:
+                    data = sock.recv(65535)
             except (BlockingIOError, InterruptedError):
                 break
             except OSError as exc:  # e.g. ICMP errors surfacing on Linux; keep the link alive
