@@ -116,3 +116,25 @@ def test_budget_settings_come_from_the_config():
         send_packed(link.source.port, 1)
         wait_readable(link)
         assert decoded(link.decoder) <= 7 and link.backlog <= 100
+
+
+def test_link_counters_by_reason_prefixed_nmea_and_ais():
+    """``AISLink.rejected``: nmea.* for lines (checksum, framing, budget), ais.* for messages (rate limit, no
+    position), as the daemon's health output reads them."""
+    pos = position_report_sentences(257000010, 59.91, 10.71, 3.0, 0.0, 0.0)[0]
+    other = position_report_sentences(257000012, 59.91, 10.71, 3.0, 0.0, 0.0)[0]
+    bad_ck = other[:-2] + ("00" if not other.endswith("00") else "11")
+    no_pos = position_report_sentences(257000011, 0.0, 0.0, 3.0, 0.0, 0.0)[0]
+    with open_ais_link(AISConfig(udp_port=0), ORIGIN) as link:
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+            for line in (pos, pos, bad_ck, "garbage", no_pos):
+                s.sendto(line.encode(), ("127.0.0.1", link.source.port))
+        got, deadline = [], time.monotonic() + 5.0
+        while link.source.stats["datagrams"] < 5 and time.monotonic() < deadline:
+            got += link.poll(1_000_000)
+            time.sleep(0.01)
+        got += link.poll(1_000_000)
+    assert [r.target_id for r in got] == [257000010, 257000011]  # lat/lon 0/0 is a real position in NMEA
+    assert link.rejected == {"ais.rate_limited": 1, "nmea.bad_checksum": 1, "nmea.garbage": 1}
+    # (a corrupted line of an MMSI within its rate-limit interval counts as rate_limited: dropped before its
+    # checksum is computed, see AISDecoder._fast_check)

@@ -258,3 +258,24 @@ def test_jump_is_held_until_the_next_report_confirms_it():
     # a move within max speed (plus the margin) is normal, however large
     assert tr.report(rep(8, 100.0, 450.0 + 25.7 * 10 + 99.0, 5000.0, 5.0, 0.0))
     assert tr.rejected["implausible"] == 2
+
+
+def test_daemon_tracking_logs_implausible_targets_once_per_mmsi_per_minute(caplog):
+    """The tracker's events reach the log through the daemon's tracker stage, at most once per MMSI and kind
+    per minute; a target evicted at the cap is forgotten like a dropped one."""
+    from companion.core.types import OwnState
+    from companion.daemon_io import TargetTracking
+
+    forgotten = []
+    tracker = Tracker(dataclasses.replace(SEA, max_speed_mps=25.7, max_tracks=2))
+    tracking = TargetTracking(tracker, SEA.max_age_s, SEA.coast_s, on_drop=forgotten.append)
+    own = OwnState(t_us=0, x=0.0, y=0.0, vn=0.0, ve=0.0, psi=0.0)
+    tracking.update(0, [rep(1, 0.0, 100.0, 0.0, 0.0, 0.0), rep(2, 0.0, 200.0, 0.0, 0.0, 0.0)], own)
+    with caplog.at_level("WARNING", logger="companion.daemon"):
+        for k in range(1, 40):  # MMSI 1 jumps back and forth 5 km every 2 s for 78 s: held every time
+            tracking.update(2 * k * US, [rep(1, 2.0 * k, 100.0, 5000.0 * (k % 2), 0.0, 0.0)], own)
+    jumps = [r for r in caplog.records if "MMSI 1: implausible jump" in r.getMessage()]
+    assert len(jumps) == 2  # t = 2 s and t = 62 s
+    assert tracker.rejected["implausible"] >= 19
+    tracking.update(80 * US, [rep(3, 80.0, 50.0, 0.0, 0.0, 0.0)], own)  # nearer than 2: 2 is evicted
+    assert forgotten == [2] and sorted(tracker.tracks) == [1, 3]
