@@ -55,10 +55,12 @@ class AISDecodeError(ValueError):
 class AISConfig:
     """Everything the AIS links take, in one place; ``from_table`` loads it with the strict TOML loader.
 
-    Rate limit (``min_report_interval_s``, per MMSI, position reports only): Class A reports every 2-10 s under
-    way (2 s above 23 kn or turning; 3 min at anchor), Class B every 5-30 s (30 s CS, 5-15 s SO), type 27 every
-    3 min. 1 s is half the fastest legitimate interval: no real report is dropped, the same report heard twice
-    (both channels, several receivers, repeaters) and floods are. 0 turns the limit off.
+    Rate limit (``min_report_interval_s``, per MMSI, position reports only, on receive time): Class A reports
+    every 2-10 s under way (2 s above 23 kn or turning; 3 min at anchor), Class B every 5-30 s (30 s CS, 5-15 s
+    SO), type 27 every 3 min. 0.5 s is a quarter of the fastest legitimate interval, so receive jitter never
+    drops a real report (nor the SITL's paper scenarios, which report every 1 s ± 0.1 s), while the same
+    report heard twice (both channels, several receivers, repeaters) and floods are cut to 2 reports/s per
+    MMSI. 0 turns the limit off.
     """
 
     own_mmsi: int | None = _p("-", 1, 999_999_999, default=None)  # own ship, dropped (None: only AIVDO)
@@ -68,7 +70,7 @@ class AISConfig:
     vessel_dedup_tolerance_s: float = _p("s", 0.0, 30.0, default=1.5)  # AIS_VESSEL repeat window
     vessel_dedup_horizon_s: float = _p("s", 0.0, lo_open=True, default=600.0)  # forget after (ArduPilot 600 s)
     stationary_sog_kn: float = _p("kn", 0.0, 5.0, default=0.5)  # COG unknown below this SOG: stationary
-    min_report_interval_s: float = _p("s", 0.0, 60.0, default=1.0)  # per-MMSI rate limit (0: off)
+    min_report_interval_s: float = _p("s", 0.0, 60.0, default=0.5)  # per-MMSI rate limit (0: off)
     max_lines_per_poll: int = _p("-", 1, 1_000_000, default=500)  # NMEA lines decoded per poll (tick)
     max_bytes_per_poll: int = _p("B", 1, 1 << 26, default=256 * 1024)  # UDP bytes read per poll
     poll_budget_ms: float = _p("ms", 0.0, 1000.0, lo_open=True, default=2.0)  # decode time per poll
