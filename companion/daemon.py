@@ -420,11 +420,9 @@ def main(argv: list[str] | None = None) -> int:
     logging.basicConfig(level=getattr(logging, args.log_level or cfg.status.log_level),
                         format="%(asctime)s %(levelname)s %(name)s: %(message)s", stream=sys.stderr)
     try:  # the output files first: a bad path is an argument error, before anything is connected
-        decisions_fh = open(args.decisions, "w") if args.decisions else None  # noqa: SIM115 - DecisionLog's
-        if decisions_fh is not None:
-            decisions_fh.close()
-        if args.stats:
-            open(args.stats, "a").close()
+        for path in (args.decisions, args.stats):
+            if path:
+                open(path, "a").close()
     except OSError as exc:
         return fail(prog, os_error_text(exc))
     daemon = Daemon(cfg, time_scale=args.time_scale)

@@ -48,6 +48,7 @@ class KindResult:
     first_crash: str | None = None  # saved input file
     first_error: str | None = None  # its exception, one line
     errors: dict[str, int] = field(default_factory=dict)  # exception type: count
+    findings: dict[str, int] = field(default_factory=dict)  # counted properties that are not crashes
 
 
 def _target(kind: str):
@@ -90,6 +91,8 @@ def fuzz_kind(kind: str, cases: int, seed: int, crash_dir: Path, progress=None) 
                 path.write_bytes(data)
                 path.with_suffix(".txt").write_text(traceback.format_exc())
                 res.first_crash, res.first_error = str(path), f"{name}: {exc}"[:300]
+            for k, v in getattr(target, "findings", {}).items():
+                res.findings[k] = res.findings.get(k, 0) + v
             try:
                 target.close()
             finally:
@@ -131,6 +134,8 @@ def fuzz_kind(kind: str, cases: int, seed: int, crash_dir: Path, progress=None) 
             hseed(seed + rounds)(body)()
             rounds += 1
     finally:
+        for k, v in getattr(target, "findings", {}).items():
+            res.findings[k] = res.findings.get(k, 0) + v
         target.close()
     res.seconds = round(time.perf_counter() - t0, 2)
     return res
@@ -186,6 +191,8 @@ def main(argv: list[str] | None = None) -> int:
             print(f"{r.kind:10s} {r.cases:8d} {r.rejected:9d} {r.crashes:8d} {r.seconds:8.1f}")
         print(f"{'total':10s} {total['cases']:8d} {total['rejected']:9d} {total['crashes']:8d} {total['seconds']:8.1f}")
         for r in results:
+            for k, v in sorted(r.findings.items()):
+                print(f"{r.kind}: {k}: {v}")
             if r.first_crash:
                 print(f"{r.kind}: first crash {r.first_error} -- input saved to {r.first_crash} "
                       f"(traceback {Path(r.first_crash).with_suffix('.txt')})")

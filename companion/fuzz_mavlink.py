@@ -10,7 +10,8 @@ and psi_c finite; every tracked target finite.
 Inputs (chosen per case): random bytes; a valid frame with byte mutations (flips, truncation, repeats, two
 frames spliced); a valid frame of a message the daemon reads with wild field values (hypothesis-drawn ints
 and floats incl. NaN / ±Inf / INT32_MAX / UINT16_MAX / 65535 "unknown" heading ...); a valid frame from
-another system id. A case counts as *rejected* when the daemon's inputs did not change because of it
+another system id (counted as the finding ``other_sysid_changed_inputs`` when it changed the daemon's inputs:
+the link's sysid filter should drop it). A case counts as *rejected* when the daemon's inputs did not change because of it
 (dropped by the parser, the sysid filter or validation) or own state became non-finite.
 """
 
@@ -149,6 +150,7 @@ class MavlinkTarget:
         self.pipeline = Pipeline(self.method, self.boat, Route([[0.0, 0.0], [1100.0, 0.0]]), "tvo")
         self.pwm = RcOverrideOutput(self.link, self.cfg.output).pwm
         self._before: tuple | None = None
+        self.findings: dict[str, int] = {}  # counted properties that are not crashes (see run)
 
     def close(self) -> None:
         self.tx.close()
@@ -177,6 +179,12 @@ class MavlinkTarget:
         msg = wild_message(rng.choice(MESSAGES), wild) if rng.random() < 0.5 else rng.choice(sane_messages(1))
         return self._frame(msg, self.other)
 
+    @staticmethod
+    def _foreign(data: bytes) -> bool:
+        """A whole MAVLink 2 frame from a system other than the autopilot."""
+        return len(data) >= 12 and data[0] == 0xFD and data[5] != AUTOPILOT_SYSID and len(data) == 12 + data[1] + (
+            13 if data[2] & 1 else 0)
+
     # ------------------------------------------------------------------ one case
     def _send(self, data: bytes) -> None:
         try:
@@ -192,7 +200,10 @@ class MavlinkTarget:
     def run(self, data: bytes) -> bool:
         """Feed one datagram; True if the daemon's inputs changed (accepted), False if rejected."""
         self._send(data)
-        return self._tick()
+        changed = self._tick()
+        if changed and self._foreign(data):  # reported, not a crash: the sysid filter is the link's to fix
+            self.findings["other_sysid_changed_inputs"] = self.findings.get("other_sysid_changed_inputs", 0) + 1
+        return changed
 
     def _tick(self) -> bool:
         from companion.daemon_io import finite, gather_inputs
