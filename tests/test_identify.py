@@ -103,3 +103,31 @@ def test_read_log_body_velocities(tmp_path):
 
 if __name__ == "__main__":
     pytest.main([__file__, "-q"])
+
+
+def test_read_tlog(tmp_path):
+    """A .tlog (pymavlink's format: 8-byte µs timestamp + MAVLink packet) with ATTITUDE, GLOBAL_POSITION_INT and
+    SERVO_OUTPUT_RAW: body velocities, yaw rate and PWM -> command as identify needs them."""
+    import os
+    import struct
+
+    os.environ.setdefault("MAVLINK20", "1")
+    from pymavlink.dialects.v20 import ardupilotmega as mavlink2
+
+    mav = mavlink2.MAVLink(None, srcSystem=1, srcComponent=1)
+    path = tmp_path / "flight.tlog"
+    t0 = 1_700_000_000.0
+    with open(path, "wb") as fh:
+        for i in range(300):  # 30 s: heading 90° (east) at 1.5 m/s, yaw rate 0.1 rad/s, left 1700 / right 1300 µs
+            t = t0 + 0.1 * i
+            for msg in (mavlink2.MAVLink_attitude_message(i * 100, 0.0, 0.0, math.pi / 2, 0.0, 0.0, 0.1),
+                        mavlink2.MAVLink_global_position_int_message(i * 100, 599000000, 107000000, 0, 0, 0, 150, 0,
+                                                                     9000),
+                        mavlink2.MAVLink_servo_output_raw_message(i * 100, 0, 1700, 1500, 1300, 1500, 1500, 1500,
+                                                                  1500, 1500)):
+                fh.write(struct.pack(">Q", int(t * 1e6)) + msg.pack(mav))
+    segs = read_log(path)
+    assert len(segs) == 1 and len(segs[0].t) > 250
+    s = segs[0]
+    assert np.allclose(s.u, 1.5, atol=1e-6) and np.allclose(s.v, 0.0, atol=1e-6)
+    assert np.allclose(s.r, 0.1) and np.allclose(s.cmd, [0.5, -0.5])
