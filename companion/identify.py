@@ -65,7 +65,7 @@ def _resample(cmd_t, cmd, psi_t, psi, r, vel_t, vn, ve, dt: float):
     return g, c, u, v, rr
 
 
-def read_jsonl_log(path: Path, dt: float) -> list[Segment]:
+def read_jsonl_log(path: Path, dt: float, latency_s: tuple[float, float] = (0.0, 0.0)) -> list[Segment]:
     rows = []
     with path.open() as fh:
         for line in fh:
@@ -108,7 +108,8 @@ def read_jsonl_log(path: Path, dt: float) -> list[Segment]:
         kp &= np.diff(np.where(np.isfinite(tp), tp, -np.inf), prepend=-np.inf) > 0
         ka &= np.diff(np.where(np.isfinite(ta), ta, -np.inf), prepend=-np.inf) > 0
         if kp.sum() >= 10 and ka.sum() >= 10:
-            g, c, u, v, rr = _resample(t, cmd, ta[ka], psi[ka], r[ka], tp[kp], vn[kp], ve[kp], dt)
+            g, c, u, v, rr = _resample(t, cmd, ta[ka] - latency_s[1], psi[ka], r[ka], tp[kp] - latency_s[0], vn[kp],
+                                       ve[kp], dt)
             return split_segments(g, c, u, v, rr, source=str(path))
     g, c, u, v, rr = _resample(t, cmd, t, psi, r, t, vn, ve, dt)
     return split_segments(g, c, u, v, rr, source=str(path))
@@ -161,13 +162,15 @@ def read_tlog(path: Path, dt: float, *, left_servo: int = 1, right_servo: int = 
     return split_segments(g - g[0], c, u, v, rr, source=str(path))
 
 
-def read_log(path: str | Path, dt: float = 0.1, **tlog_kw) -> list[Segment]:
+def read_log(path: str | Path, dt: float = 0.1, latency_s: tuple[float, float] = (0.0, 0.0), **tlog_kw) -> list[Segment]:
+    """Segments of one log (format by content); ``latency_s`` = (velocity, attitude) delay from sample to receipt,
+    taken off the receive times of a trial log (the autopilot's GNSS and AHRS figures; not identifiable here)."""
     p = Path(path)
     if not p.exists():
         raise LogError(f"{p}: no such file")
     if p.suffix in (".tlog", ".bin") or p.read_bytes()[:1] not in (b"{", b"["):
         return read_tlog(p, dt, **tlog_kw)
-    return read_jsonl_log(p, dt)
+    return read_jsonl_log(p, dt, latency_s)
 
 
 # --------------------------------------------------------------------------- profile
@@ -267,6 +270,8 @@ def main(argv: list[str] | None = None) -> int:
                     help="forward thrust of one thruster at full command, N (the scale anchor; default: the base's)")
     ap.add_argument("--mass-kg", type=float, default=None, help="rigid-body mass, to split m_u into mass + added mass")
     ap.add_argument("--dt", type=float, default=0.1, help="resampling period, s")
+    ap.add_argument("--latency-s", default="0,0", metavar="VEL,ATT",
+                    help="trial log: sample-to-receipt delay of velocity and of attitude, s (default 0,0)")
     ap.add_argument("--left-servo", type=int, default=1)
     ap.add_argument("--right-servo", type=int, default=3)
     ap.add_argument("--pwm", default="1100,1500,1900", help="tlog: PWM min,trim,max")
@@ -281,9 +286,12 @@ def main(argv: list[str] | None = None) -> int:
         pwm = tuple(int(x) for x in args.pwm.split(","))
         if len(pwm) != 3 or not pwm[0] < pwm[1] < pwm[2]:
             raise LogError(f"--pwm: need min < trim < max, got {args.pwm!r}")
+        lat = tuple(float(x) for x in args.latency_s.split(","))
+        if len(lat) != 2 or not all(0.0 <= x < 2.0 for x in lat):
+            raise LogError(f"--latency-s: need VEL,ATT in [0, 2) s, got {args.latency_s!r}")
         segs: list[Segment] = []
         for p in args.logs:
-            segs += read_log(p, args.dt, left_servo=args.left_servo, right_servo=args.right_servo, pwm=pwm)
+            segs += read_log(p, args.dt, lat, left_servo=args.left_servo, right_servo=args.right_servo, pwm=pwm)
         if not segs:
             raise LogError("no usable segment in the logs")
         f_max = args.max_thrust_n if args.max_thrust_n is not None else base.thrusters.max_forward_n
