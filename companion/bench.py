@@ -9,6 +9,9 @@ What is timed is what runs:
   are live). ``close``: two of the targets start in close quarters (within one radius of their disc, where the
   transition check runs); ``far``: every target within reach κ·(U_max + |v_o|) but none in close quarters.
 - ``selection``: the bare Eq 15 selection (``select_velocity`` without a filter) on the same scenes' obstacles.
+
+Wall time (``perf_counter``) and the calling thread's CPU time (``thread_time``) are both reported: on a shared,
+loaded machine the wall time includes waiting for a core, the CPU time does not.
 """
 
 from __future__ import annotations
@@ -72,7 +75,7 @@ def bench_decide(n_targets: int, ticks: int = 200, seed: int = 0, close: bool = 
     rng = np.random.default_rng(seed)
     route = Route([[0.0, 0.0], [1e5, 0.0]])
     ids = np.arange(n_targets)
-    decide_ns, sel_ns, cands, boxed, near = [], [], [], [], []
+    decide_ns, decide_cpu_ns, sel_ns, cands, boxed, near = [], [], [], [], [], []
     episodes = max(1, math.ceil(ticks / EPISODE_TICKS))
     warm = Pipeline(cfg, prof, route)
     for e in range(episodes + 1):  # episode 0 warms up and is not timed
@@ -83,12 +86,13 @@ def bench_decide(n_targets: int, ticks: int = 200, seed: int = 0, close: bool = 
             own_x = OWN_SPEED * k * dt
             own = OwnState(t_us=t_us, x=own_x, y=0.0, vn=OWN_SPEED, ve=0.0, psi=0.0, pos_t_us=t_us, att_t_us=t_us)
             tg = TargetSet.of(ids, p + k * dt * v, v, radius)
-            t0 = time.perf_counter_ns()
+            c0, t0 = time.thread_time_ns(), time.perf_counter_ns()
             d = pl.decide(own, tg)
-            t1 = time.perf_counter_ns()
+            t1, c1 = time.perf_counter_ns(), time.thread_time_ns()
             if not e:
                 continue
             decide_ns.append(t1 - t0)
+            decide_cpu_ns.append(c1 - c0)
             cands.append(d.diagnostics.candidates)
             boxed.append(d.diagnostics.boxed_in)
             rel = tg.p - [own_x, 0.0]
@@ -100,18 +104,24 @@ def bench_decide(n_targets: int, ticks: int = 200, seed: int = 0, close: bool = 
                 obs = expanded_obstacles(rel, v, r_sum, risk.mu_comp, risk.chi, risk.v_rel_norm, cfg.tvo, u_max)
                 reach = Reachable(u_max=u_max, heading=0.0, sector_half_width=cfg.tvo.sector)
                 v_d = np.asarray(d.diagnostics.v_d)
-                s0 = time.perf_counter_ns()
+                c0, s0 = time.thread_time_ns(), time.perf_counter_ns()
                 sel = select_velocity(v_d, obs, reach)
-                sel_ns.append((time.perf_counter_ns() - s0, sel.candidates))
+                s1, c1 = time.perf_counter_ns(), time.thread_time_ns()
+                sel_ns.append((s1 - s0, c1 - c0, sel.candidates))
     us = np.array(decide_ns[:ticks]) / 1e3
     row = {"targets": int(n_targets), "scene": "close" if close else "far"}
+    cpu = np.array(decide_cpu_ns[:ticks]) / 1e3
     row.update(_stats(us, cands[:ticks], {
+        "cpu_median_us": round(float(np.median(cpu)), 1),
+        "cpu_p99_us": round(float(np.percentile(cpu, 99)), 1),
         "us_per_target": round(float(np.median(us)) / max(n_targets, 1), 2),
         "boxed_in_frac": round(float(np.mean(boxed[:ticks])), 3),
         "close_quarters_frac": round(float(np.mean(near[:ticks])), 3),  # ticks with the transition check on
     }))
-    s_us = np.array([t for t, _c in sel_ns]) / 1e3
-    row["selection"] = _stats(s_us, [c for _t, c in sel_ns])
+    s_us = np.array([t for t, _u, _c in sel_ns]) / 1e3
+    s_cpu = np.array([u for _t, u, _c in sel_ns]) / 1e3
+    row["selection"] = _stats(s_us, [c for _t, _u, c in sel_ns], {
+        "cpu_median_us": round(float(np.median(s_cpu)), 1), "cpu_p99_us": round(float(np.percentile(s_cpu, 99)), 1)})
     return row
 
 
@@ -149,12 +159,14 @@ def main(argv=None) -> int:
         print(json.dumps(out))
     else:
         print("Pipeline.decide (tvo, default method, otter; transition check and hysteresis on) and bare selection")
-        print(f"{'targets':>8} {'scene':>6} {'decide med µs':>14} {'p99 µs':>9} {'cands':>7} {'close q.':>9} "
-              f"{'select med µs':>14} {'p99 µs':>9}")
+        print("µs per call: wall median / p99, and CPU (thread) time median / p99 (CPU time leaves out waiting for a core)")
+        print(f"{'targets':>8} {'scene':>6} {'decide wall':>18} {'decide CPU':>18} {'cands':>6} {'close q.':>8} "
+              f"{'select wall':>16} {'select CPU':>16}")
         for r in rows:
             s = r["selection"]
-            print(f"{r['targets']:>8} {r['scene']:>6} {r['median_us']:>14} {r['p99_us']:>9} {r['candidates']:>7} "
-                  f"{r['close_quarters_frac']:>9} {s['median_us']:>14} {s['p99_us']:>9}")
+            print(f"{r['targets']:>8} {r['scene']:>6} {r['median_us']:>9}/{r['p99_us']:<8} "
+                  f"{r['cpu_median_us']:>9}/{r['cpu_p99_us']:<8} {r['candidates']:>6} {r['close_quarters_frac']:>8} "
+                  f"{s['median_us']:>8}/{s['p99_us']:<7} {s['cpu_median_us']:>8}/{s['cpu_p99_us']:<7}")
         c = out["control"]
         if "median_us" in c:
             print(f"control tick: median {c['median_us']:.1f} µs, p99 {c['p99_us']:.1f} µs")

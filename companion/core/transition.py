@@ -18,22 +18,144 @@ with way on is left to the rest of the check. The pipeline applies this only to 
 one such radius of their disc), and falls back to the plain selection when no candidate passes, so it
 refines the TVO's answer and never leaves own ship without one. All three modes use it (it is part of
 the selection, not of the expansion or COLREGS).
+
+The paths and the distance tests are compiled (``jit.njit``, as the avoidance kernels; plain Python with
+``COMPANION_JIT=0``): per candidate the path is integrated step by step and compared with the targets' tracks
+without (M, K, N) temporaries.
 """
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 
 from companion.config import LimitsConfig
 
+from .jit import njit
+from .kernels import f64
+
+TWO_PI = 2.0 * math.pi
+
+
+@njit
+def _swept(t, dpsi_abs, a, r):
+    """Angle turned by time t for a turn of |Δψ|: yaw acceleration a up to rate r, then r, capped at |Δψ|."""
+    t_ramp = r / a
+    phi = 0.5 * a * t * t if t < t_ramp else r * t - 0.5 * r * t_ramp
+    return min(phi, dpsi_abs)
+
+
+@njit
+def _sign(x):
+    return 1.0 if x > 0.0 else (-1.0 if x < 0.0 else 0.0)
+
+
+@njit
+def _turn(cx, cy, own_psi, own_speed, min_heading_speed):
+    """Signed short-way turn Δψ to the candidate's course (0 below min_heading_speed), |c|, |c| − own speed."""
+    speed_c = math.hypot(cx, cy)
+    x = math.pi - (math.atan2(cy, cx) - own_psi)
+    w = np.fmod(x, TWO_PI)  # np.mod (floor-mod): (−π, π] after π − ·
+    if w != 0.0:
+        if w < 0.0:
+            w += TWO_PI
+    else:
+        w = 0.0
+    dpsi = math.pi - w
+    if speed_c < min_heading_speed:
+        dpsi = 0.0
+    return dpsi, speed_c
+
+
+@njit
+def _paths(c, own_psi, own_speed, yaw_acc, yaw_rate, surge_acc, min_heading_speed, dt, k):
+    """(M, K, 2) own positions at dt, 2 dt, ... on the way to each candidate (midpoint integration)."""
+    m = c.shape[0]
+    q = np.empty((m, k, 2))
+    for i in range(m):
+        dpsi, speed_c = _turn(c[i, 0], c[i, 1], own_psi, own_speed, min_heading_speed)
+        sgn, adpsi = _sign(dpsi), abs(dpsi)
+        du = speed_c - own_speed
+        sdu, adu = _sign(du), abs(du)
+        x = 0.0
+        y = 0.0
+        for s in range(k):
+            tm = dt * float(s + 1) - 0.5 * dt
+            psi = own_psi + sgn * _swept(tm, adpsi, yaw_acc, yaw_rate)
+            u = own_speed + sdu * min(adu, surge_acc * tm)
+            if s == 0:
+                x = u * math.cos(psi) * dt
+                y = u * math.sin(psi) * dt
+            else:
+                x += u * math.cos(psi) * dt
+                y += u * math.sin(psi) * dt
+            q[i, s, 0] = x
+            q[i, s, 1] = y
+    return q
+
+
+@njit
+def _reach_clearance(q, p_rel, reach_r):
+    """(M, N) smallest distance minus target reach over the first Kr steps of own paths q (M, K, 2)."""
+    m = q.shape[0]
+    kr, n = reach_r.shape[0], reach_r.shape[1]
+    out = np.empty((m, n))
+    for i in range(m):
+        for j in range(n):
+            best = np.inf
+            for s in range(kr):
+                d = math.hypot(q[i, s, 0] - p_rel[j, 0], q[i, s, 1] - p_rel[j, 1]) - reach_r[s, j]
+                if d < best:
+                    best = d
+            out[i, j] = best
+    return out
+
+
+@njit
+def _blocking(c, q, t, tgt, keep, min_heading_speed, p_rel, reach_r, reach_keep):
+    """(M, N) bool: TransitionCheck.blocking on the candidates c (M, 2) with their paths q (M, K, 2)."""
+    m = c.shape[0]
+    k, n = tgt.shape[0], tgt.shape[1]
+    kr = reach_r.shape[0]
+    out = np.zeros((m, n), dtype=np.bool_)
+    for i in range(m):
+        wait = kr > 0 and math.hypot(c[i, 0], c[i, 1]) < min_heading_speed
+        for j in range(n):
+            way = np.inf
+            at_once = np.inf
+            for s in range(k):
+                dx = tgt[s, j, 0] - q[i, s, 0]
+                dy = tgt[s, j, 1] - q[i, s, 1]
+                d2 = dx * dx + dy * dy
+                if d2 < way:
+                    way = d2
+                dx = tgt[s, j, 0] - t[s] * c[i, 0]
+                dy = tgt[s, j, 1] - t[s] * c[i, 1]
+                d2 = dx * dx + dy * dy
+                if d2 < at_once:
+                    at_once = d2
+            blocked = way < keep[j] * keep[j] and way < at_once
+            if wait and not blocked:
+                best = np.inf
+                for s in range(kr):
+                    d = math.hypot(q[i, s, 0] - p_rel[j, 0], q[i, s, 1] - p_rel[j, 1]) - reach_r[s, j]
+                    if d < best:
+                        best = d
+                blocked = best < reach_keep[j]
+            out[i, j] = blocked
+    return out
+
 
 def heading_swept(t, dpsi_abs, limits: LimitsConfig) -> np.ndarray:
     """Angle turned by time t for a turn of |Δψ|: yaw acceleration up to r_max, then r_max, capped at |Δψ|."""
+    t, d = np.broadcast_arrays(np.asarray(t, dtype=float), np.asarray(dpsi_abs, dtype=float))
     a, r = limits.max_yaw_acc_rps2, limits.max_yaw_rate_rps
-    t_ramp = r / a
-    t = np.asarray(t, dtype=float)
-    phi = np.where(t < t_ramp, 0.5 * a * t * t, r * t - 0.5 * r * t_ramp)
-    return np.minimum(phi, dpsi_abs)
+    return np.array([_swept(x, y, a, r) for x, y in zip(t.ravel(), d.ravel(), strict=True)]).reshape(t.shape)
+
+
+def _steps(dt_s: float, horizon_s: float) -> int:
+    return max(1, int(np.ceil(horizon_s / dt_s)))
 
 
 def transition_paths(own_psi: float, own_speed: float, cands, limits: LimitsConfig, min_heading_speed: float,
@@ -43,19 +165,11 @@ def transition_paths(own_psi: float, own_speed: float, cands, limits: LimitsConf
     Heading: the short way to the candidate's course (held where its speed is below ``min_heading_speed``,
     as the pipeline holds it there); speed: to |c| at ``max_surge_acc``. Midpoint integration.
     """
-    c = np.asarray(cands, dtype=float).reshape(-1, 2)
-    k = max(1, int(np.ceil(horizon_s / dt_s)))
-    t = dt_s * np.arange(1, k + 1)
-    tm = t - 0.5 * dt_s
-    speed_c = np.hypot(c[:, 0], c[:, 1])
-    course = np.arctan2(c[:, 1], c[:, 0])
-    dpsi = np.pi - np.mod(np.pi - (course - own_psi), 2.0 * np.pi)  # wrap to (-π, π]
-    dpsi = np.where(speed_c < min_heading_speed, 0.0, dpsi)
-    psi = own_psi + np.sign(dpsi)[:, None] * heading_swept(tm[None, :], np.abs(dpsi)[:, None], limits)
-    du = speed_c - own_speed
-    u = own_speed + np.sign(du)[:, None] * np.minimum(np.abs(du)[:, None], limits.max_surge_acc_mps2 * tm[None, :])
-    step = np.stack([u * np.cos(psi), u * np.sin(psi)], axis=-1) * dt_s
-    return np.cumsum(step, axis=1), t
+    k = _steps(dt_s, horizon_s)
+    q = _paths(f64(cands).reshape(-1, 2), float(own_psi), float(own_speed), float(limits.max_yaw_acc_rps2),
+               float(limits.max_yaw_rate_rps), float(limits.max_surge_acc_mps2), float(min_heading_speed),
+               float(dt_s), k)
+    return q, dt_s * np.arange(1, k + 1)
 
 
 class TransitionCheck:
@@ -71,51 +185,41 @@ class TransitionCheck:
     def __init__(self, p_rel, v_o, radius, own_psi: float, own_speed: float, limits: LimitsConfig,
                  min_heading_speed: float, dt_s: float, horizon_s: float, reach_s: float = 0.0,
                  reach_slack_m: float = 1.0, u_max: float = 0.0):
-        self.p_rel = np.asarray(p_rel, dtype=float).reshape(-1, 2)
-        self.v_o = np.asarray(v_o, dtype=float).reshape(-1, 2)
+        self.p_rel = f64(p_rel).reshape(-1, 2)
+        self.v_o = f64(v_o).reshape(-1, 2)
         self.own_psi, self.own_speed, self.limits = float(own_psi), float(own_speed), limits
-        self.min_heading_speed, self.dt_s, self.horizon_s = min_heading_speed, dt_s, horizon_s
+        self.min_heading_speed, self.dt_s, self.horizon_s = float(min_heading_speed), float(dt_s), horizon_s
         now = np.hypot(self.p_rel[:, 0], self.p_rel[:, 1])
         self.keep = np.minimum(np.asarray(radius, dtype=float).reshape(-1), now * (1.0 - 1e-6))
         # the step times and the targets' tracks over the horizon are the same for every candidate
-        k = max(1, int(np.ceil(horizon_s / dt_s)))
+        k = self.k = _steps(dt_s, horizon_s)
         self.t = dt_s * np.arange(1, k + 1)
         self.tgt = self.p_rel[None, :, :] + self.t[:, None, None] * self.v_o[None, :, :]  # (K, N, 2)
         # reach (waiting candidates only): target j could be anywhere within |v_o| t of where it is now, had it
         # turned at once; keep out of it as far as the best of a fan of escapes at top speed does, less the slack
         self.reach_k = int(np.count_nonzero(self.t <= reach_s + 1e-9)) if reach_s > 0.0 else 0
+        n = self.p_rel.shape[0]
+        self.reach_r = np.zeros((0, n))
+        self.reach_keep = np.zeros(n)
         if self.reach_k:
             self.reach_r = self.t[: self.reach_k, None] * np.hypot(self.v_o[:, 0], self.v_o[:, 1])[None, :]  # (Kr, N)
             fan = np.linspace(-np.pi, np.pi, 36, endpoint=False) + own_psi
             esc = u_max * np.stack([np.cos(fan), np.sin(fan)], axis=1)
-            q_esc, _ = transition_paths(self.own_psi, self.own_speed, esc, limits, min_heading_speed, dt_s, horizon_s)
-            best = np.max(self._reach_clearance(q_esc), axis=0)  # (N,) the best escape's clearance
+            q_esc = self._paths(esc)
+            best = np.max(_reach_clearance(q_esc, self.p_rel, self.reach_r), axis=0)  # (N,) the best escape's
             self.reach_keep = np.minimum(np.asarray(radius, dtype=float).reshape(-1), best - reach_slack_m)
 
-    def _reach_clearance(self, q) -> np.ndarray:
-        """(M, N) smallest distance minus target reach over the reach horizon along own paths q (M, K, 2)."""
-        d = q[:, : self.reach_k, None, :] - self.p_rel[None, None, :, :]  # (M, Kr, N, 2)
-        return np.min(np.hypot(d[..., 0], d[..., 1]) - self.reach_r[None], axis=1)
+    def _paths(self, c):
+        lim = self.limits
+        return _paths(c, self.own_psi, self.own_speed, float(lim.max_yaw_acc_rps2), float(lim.max_yaw_rate_rps),
+                      float(lim.max_surge_acc_mps2), self.min_heading_speed, self.dt_s, self.k)
 
     def blocking(self, cands) -> np.ndarray:
-        """(M, N) bool: target j comes too close on the way to candidate i, closer than the candidate itself would."""
-        c = np.asarray(cands, dtype=float).reshape(-1, 2)
-        q, _ = transition_paths(self.own_psi, self.own_speed, c, self.limits, self.min_heading_speed, self.dt_s,
-                                self.horizon_s)
-        way = _min_dist2(self.tgt, q)
-        at_once = _min_dist2(self.tgt, self.t[None, :, None] * c[:, None, :])
-        blocked = (way < (self.keep * self.keep)[None, :]) & (way < at_once)
-        if self.reach_k:  # waiting (a crawl, heading held) where a close target could reach own ship by turning
-            wait = np.hypot(c[:, 0], c[:, 1]) < self.min_heading_speed
-            if wait.any():
-                blocked[wait] |= self._reach_clearance(q[wait]) < self.reach_keep[None, :]
-        return blocked
+        """(M, N) bool: target j comes too close on the way to candidate i, closer than the candidate itself would;
+        or, for a waiting candidate (a crawl, heading held), it stays within the reach of a close target."""
+        c = f64(cands).reshape(-1, 2)
+        return _blocking(c, self._paths(c), self.t, self.tgt, self.keep, self.min_heading_speed, self.p_rel,
+                         self.reach_r, self.reach_keep)
 
     def __call__(self, cands) -> np.ndarray:
         return ~np.any(self.blocking(cands), axis=1)
-
-
-def _min_dist2(tgt, q) -> np.ndarray:
-    """(M, N) smallest squared distance over the K steps between targets tgt (K, N, 2) and own paths q (M, K, 2)."""
-    d = tgt[None, :, :, :] - q[:, :, None, :]  # (M, K, N, 2)
-    return np.min(d[..., 0] ** 2 + d[..., 1] ** 2, axis=1)
