@@ -171,7 +171,8 @@ def _run_one(scenario, args, seed):
         from sitl.mavlink_run import run_over_mavlink
 
         return run_over_mavlink(scenario, method=args.method, seed=seed, duration_s=args.duration,
-                                speedup=args.speedup, output_mode=args.output_mode)
+                                speedup=args.speedup, output_mode=args.output_mode,
+                                log_dir=None if args.no_log else Path(args.log_dir).resolve())
     from sitl.runner import run_lockstep
 
     bar = None

@@ -181,6 +181,7 @@ def run_over_mavlink(
     output_mode: str = "rc_override",
     origin: tuple[float, float, float] = ORIGIN,
     workdir: str | Path | None = None,
+    log_dir: str | Path | None = None,
     stop_at_goal: bool = True,
     timeout_s: float | None = None,
     progress: Callable[[float], None] | None = None,
@@ -188,7 +189,8 @@ def run_over_mavlink(
     """Run ``scenario`` as two processes over UDP; the RunLog of the vehicle's truth and the daemon's decisions.
 
     ``workdir``: keep the generated config, truth record, decisions and daemon stats there (default: a
-    temporary directory, removed). ``timeout_s``: wall-clock limit (default duration / speedup × 2 + 60 s).
+    temporary directory, removed). ``log_dir``: both processes' flight recorders write their .tlog there (default
+    none: ``--no-log``). ``timeout_s``: wall-clock limit (default duration / speedup × 2 + 60 s).
     """
     if method not in MODES:
         raise ValueError(f"method: {method!r} is not one of {', '.join(MODES)}")
@@ -225,13 +227,15 @@ def _run(scenario, method, seed, duration, speedup, output_mode, origin, work: P
     setpoint_hz = setpoint_rate_hz(scenario, output_mode)
     cfg_path.write_text(daemon_config_text(scenario, method, port, output_mode=output_mode, origin=origin,
                                            setpoint_hz=setpoint_hz, speedup=speedup))
+    logging = ["--no-log"] if log_dir is None else ["--log-dir", str(log_dir)]  # flight recorders of both
     vehicle = _Proc([sys.executable, "-m", "sitl.cli", "vehicle", "--scenario", str(scenario.source), "--seed",
                      str(seed), "--lat", repr(origin[0]), "--lon", repr(origin[1]), "--alt", repr(origin[2]),
                      "--out", f"udpout:127.0.0.1:{port}", "--speedup", repr(float(speedup)), "--duration",
                      repr(duration), "--start-when-driven", "--record", str(truth_path), "--traffic-method",
-                     method, "--stats", str(vstats_path)], "vehicle")
+                     method, "--stats", str(vstats_path), *logging], "vehicle")
     daemon = _Proc([sys.executable, "-m", "companion.cli", "run", "--config", str(cfg_path), "--time-scale",
-                    repr(float(speedup)), "--decisions", str(dec_path), "--stats", str(stats_path)], "daemon")
+                    repr(float(speedup)), "--decisions", str(dec_path), "--stats", str(stats_path), *logging],
+                   "daemon")
     goal_seen = None
     daemon_failed = None
     try:
