@@ -210,14 +210,14 @@ def run_over_mavlink(
         work.mkdir(parents=True, exist_ok=True)
     try:
         return _run(scenario, method, seed, duration, speedup, output_mode, origin, work, stop_at_goal, timeout_s,
-                    progress)
+                    progress, log_dir)
     finally:
         if tmp is not None:
             tmp.cleanup()
 
 
 def _run(scenario, method, seed, duration, speedup, output_mode, origin, work: Path, stop_at_goal, timeout_s,
-         progress) -> RunLog:
+         progress, log_dir=None) -> RunLog:
     wall0 = time.perf_counter()
     warm_up()  # compile the avoidance kernels here if the cache is cold: not in both children at once
     port = free_udp_port()
