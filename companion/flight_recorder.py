@@ -75,8 +75,8 @@ class DaemonRecording:
         source = ais_link.source
         poll = source.poll
 
-        def recorded_poll(t_rx_us: int, _poll=poll):
-            lines = _poll(t_rx_us)
+        def recorded_poll(t_rx_us: int, *args, **kw):
+            lines = poll(t_rx_us, *args, **kw)
             for ln in lines:
                 self.rec.nmea(t_rx_us, ln)
             return lines

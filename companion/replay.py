@@ -128,6 +128,9 @@ class _ReplayConnection:
     def recv_match(self, *a, **kw):
         return None
 
+    def recv_msg(self):
+        return None
+
     def select(self, timeout):
         return False
 
@@ -139,10 +142,10 @@ class _ReplayLines:
     """The AIS line source in replay: the lines recorded in the tick being replayed."""
 
     def __init__(self):
-        self.pending: list[str] = []
+        self.pending: list[bytes] = []
 
-    def poll(self, t_rx_us: int) -> list[str]:
-        out, self.pending = self.pending, []
+    def poll(self, t_rx_us: int, max_lines: int | None = None) -> list[bytes]:
+        out, self.pending = self.pending, []  # what the source gave in the recorded tick (it was within the room)
         return out
 
     def close(self) -> None:
@@ -274,7 +277,7 @@ def replay(paths: list[str | Path], sets: Iterable[str] = ()) -> ReplayResult:
                         rx["t_us"] = t_rx
                         link._dispatch(m)
                     pending_msgs.clear()
-                    lines.pending = [p.decode("ascii", errors="replace") for p in nmea_parts]
+                    lines.pending = list(nmea_parts)
                     nmea_parts.clear()
                     clock["t_us"] = t
                     rx["t_us"] = t

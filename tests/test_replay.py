@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pytest
 
-from companion.recording import read_tlog
+from companion.recording import PAYLOAD_NMEA, read_tlog, tunnel_text
 from sitl import mavlink_run as mr
 from sitl.scenario import load_scenario
 from sitl.vehicle import free_udp_port
@@ -37,8 +37,13 @@ def recorded_run(tmp_path_factory) -> Path:
     tmp = tmp_path_factory.mktemp("rec")
     port = free_udp_port()
     cfg = tmp / "daemon.toml"
-    cfg.write_text(mr.daemon_config_text(load_scenario("fig08_head_on"), "tvo", port))
+    ais_port = free_udp_port()
+    text = mr.daemon_config_text(load_scenario("fig08_head_on"), "tvo", port)
+    # both AIS paths recorded and replayed: AIS_VESSEL over MAVLink and the same reports as !AIVDM over UDP
+    text = text.replace("nmea = false", f'nmea = true\nudp_host = "127.0.0.1"\nudp_port = {ais_port}', 1)
+    cfg.write_text(text)
     veh = subprocess.Popen([sys.executable, "-m", "sitl.cli", "vehicle", "--scenario", "fig08_head_on",
+                            "--ais-udp", f"127.0.0.1:{ais_port}", "--no-log",
                             "--out", f"udpout:127.0.0.1:{port}", "--start-when-driven", "--speedup", str(K),
                             "--duration", "120"], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
                            env=_env(), cwd=ROOT)
@@ -89,7 +94,9 @@ def test_the_log_holds_what_the_issue_lists(recorded_run):
     types = {m.get_type() for _, m in res.entries}
     # received telemetry and AIS, sent setpoints (rc_override), decisions and ticks
     assert {"HEARTBEAT", "GLOBAL_POSITION_INT", "ATTITUDE", "AIS_VESSEL", "RC_CHANNELS_OVERRIDE",
-            "DEBUG_FLOAT_ARRAY", "DEBUG_VECT"} <= types
+            "DEBUG_FLOAT_ARRAY", "DEBUG_VECT", "TUNNEL"} <= types
+    nmea = [m for _, m in res.entries if m.get_type() == "TUNNEL" and m.payload_type == PAYLOAD_NMEA]
+    assert len(nmea) >= 30 and all(tunnel_text(m).startswith(b"!AIVDM") for m in nmea)  # 1 Hz AIS, as received
     assert res.start is not None and len(res.start["route"]) >= 2
 
 
