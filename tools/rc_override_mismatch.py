@@ -61,7 +61,9 @@ def main(argv=None) -> int:
     log = mr.run_over_mavlink(sc, duration_s=args.duration, speedup=args.speedup, stop_at_goal=False,
                              workdir=args.workdir)
     print(json.dumps({"scenario": sc.name, "true_boat": sc.boat, "daemon_boat": args.daemon_boat,
-                      **measure(log, args.settle)}))
+                      **measure(log, args.settle),
+                      "daemon_loop": {k: v for k, v in log.extra.get("daemon", {}).items()
+                                      if any(w in k for w in ("hz", "overrun", "ticks"))}}))
     return 0
 
 
