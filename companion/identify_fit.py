@@ -66,8 +66,8 @@ class FitResult:
 
 
 def smooth(t: np.ndarray, x: np.ndarray, window_s: float = 1.5) -> np.ndarray:
-    """Zero-phase smoothing (Savitzky-Golay, quadratic, ``window_s``) of an *input* of the model (the sway speed
-    v): its noise would otherwise drive the simulated yaw rate through N_uv u v and bias the fit."""
+    """Zero-phase smoothing (Savitzky-Golay, quadratic, ``window_s``): the states the simulation restarts from
+    (a raw noisy sample as a restart state shows up as a transient in every prediction window)."""
     from scipy.signal import savgol_filter
 
     dt = float(np.median(np.diff(t))) if len(t) > 1 else 1.0
