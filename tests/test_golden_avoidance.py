@@ -39,3 +39,27 @@ def test_units_match_golden():
 @pytest.mark.slow
 def test_pipeline_runs_match_golden():
     _compare("avoidance_runs", g.run_arrays())
+
+
+def test_uncompiled_kernels_give_the_same_bits(tmp_path):
+    """COMPANION_JIT=0 runs the same kernels as plain Python: the golden units of the small scenes, bit for bit."""
+    import os
+    import subprocess
+    import sys
+
+    script = tmp_path / "nojit.py"
+    script.write_text(
+        "import numpy as np\n"
+        "from tests import golden_avoidance as g\n"
+        "g.N_SCENES = 24\n"
+        "small = [s for s in g.scenes() if s[2] <= 20]\n"
+        "g.scenes = lambda: small\n"
+        f"np.savez({str(tmp_path / 'out.npz')!r}, **g.unit_arrays())\n")
+    root = Path(__file__).resolve().parent.parent
+    env = {**os.environ, "COMPANION_JIT": "0", "PYTHONPATH": str(root)}
+    subprocess.run([sys.executable, str(script)], check=True, env=env, cwd=root, timeout=900)
+    with np.load(tmp_path / "out.npz") as z:
+        got = dict(z)
+    with np.load(GOLDEN / "avoidance_units.npz") as z:
+        bad = [k for k in got if not np.array_equal(got[k], z[k], equal_nan=True)]
+    assert len(got) > 300 and not bad, bad[:8]

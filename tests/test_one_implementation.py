@@ -37,20 +37,29 @@ def spy(monkeypatch):
     for name in calls:
         counting(name)
     real_select = selection.select_velocity
+    real_pivot = pipeline.Pipeline._pivot
+    in_pivot = []
 
     def select(v_d, obstacles, reachable, candidate_filter=None):
         before = dict(calls)
         sel = real_select(v_d, obstacles, reachable, candidate_filter)
-        log.append((_kind(candidate_filter, reachable), {k: calls[k] - before[k] for k in calls}, sel))
+        kind = "pivot" if in_pivot else _kind(candidate_filter)
+        log.append((kind, {k: calls[k] - before[k] for k in calls}, sel))
         return sel
 
+    def pivot(self, *a, **kw):
+        in_pivot.append(True)
+        try:
+            return real_pivot(self, *a, **kw)
+        finally:
+            in_pivot.pop()
+
     monkeypatch.setattr(pipeline, "select_velocity", select)
+    monkeypatch.setattr(pipeline.Pipeline, "_pivot", pivot)
     return log
 
 
-def _kind(f, reachable):
-    if reachable.sector_half_width >= math.pi:
-        return "pivot"
+def _kind(f):
     if f is None:
         return "plain"
     if isinstance(f, TransitionCheck):

@@ -139,8 +139,8 @@ def risk_rows(p_rel, v_rel, d1, d2, v_floor, w_dcpa, w_tcpa):
     for j in range(n):
         px, py = p_rel[j, 0], p_rel[j, 1]
         vx, vy = v_rel[j, 0], v_rel[j, 1]
-        rng = math.hypot(px, py)
-        v_norm = math.hypot(vx, vy)
+        rng = np.hypot(px, py)
+        v_norm = np.hypot(vx, vy)
         v_fl = max(v_norm, v_floor)
         chi = wrap(math.atan2(py, px) - math.atan2(vy, vx))  # Eq 1
         abs_chi = abs(chi)
@@ -224,7 +224,7 @@ def tvo_polygon(out, px, py, rs, kappa, cap, tiny_range, rel_edge):
     """
     kt = out.shape[0]
     cap_segments = kt - 3
-    d = math.hypot(px, py)
+    d = np.hypot(px, py)
     if d > tiny_range:
         inv = 1.0 / d
         ux, uy = px * inv, py * inv
@@ -323,7 +323,7 @@ def half_planes(verts, normals, offsets, edge_eps, rel_edge):
         i2 = i + 1 if i + 1 < k else 0
         ex = verts[i2, 0] - verts[i, 0]
         ey = verts[i2, 1] - verts[i, 1]
-        length = math.hypot(ex, ey)
+        length = np.hypot(ex, ey)
         if length > tol:
             inv = 1.0 / length
             nx, ny = ey * inv, -ex * inv
@@ -360,7 +360,7 @@ def obstacles(p_rel, v_o, radius_sum, mu, chi, v_rel_norm, prm, u_max, expand):
     for j in range(n):
         vox, voy = v_o[j, 0], v_o[j, 1]
         rs = radius_sum[j]
-        speed = math.hypot(vox, voy)
+        speed = np.hypot(vox, voy)
         if expand:  # Eqs 12-14
             lo, hi = velocity_range(speed, mu[j], prm)
             dphi = direction_expansion(mu[j], chi[j], v_rel_norm[j], prm)
@@ -509,7 +509,7 @@ def _may_hit(p_rel, v_o, radius, speed):
     for j in range(n):
         px, py = p_rel[j, 0], p_rel[j, 1]
         rr = radius[j]
-        d = math.hypot(px, py)
+        d = np.hypot(px, py)
         qx, qy = -v_o[j, 0], -v_o[j, 1]
         far = d > rr * (1.0 + 1e-9) + 1e-9
         if not far:
@@ -520,7 +520,7 @@ def _may_hit(p_rel, v_o, radius, speed):
         cos_l = math.sqrt(max(1.0 - sin_l * sin_l, 0.0))
         along = (qx * px + qy * py) * inv
         perp = abs(qx * py - qy * px) * inv
-        q = math.hypot(qx, qy)
+        q = np.hypot(qx, qy)
         gap = perp * cos_l - along * sin_l if along * cos_l + perp * sin_l > 0.0 else q
         out[j] = gap <= speed + 1e-6 * (1.0 + q + speed)
     return out
@@ -540,7 +540,7 @@ def _max_viol(x, y, normals, offsets, o):
 @njit
 def done(vx, vy, vd, normals, offsets, kept, p_rel, v_o, radius, u, ttc, have_ttc):
     """The answer v_r: clamped to u_max, the active set (v_d inside, or v_r on the boundary), first-contact time."""
-    sp = math.hypot(vx, vy)
+    sp = np.hypot(vx, vy)
     if sp > u and u > 0.0:
         f = u / sp
         vx = vx * f
@@ -667,7 +667,7 @@ def _cheap_candidates(vdx, vdy, a, e, en, ee, u, heading, full, dlx, dly, drx, d
         t = min(max(((vdx - ax) * ex + (vdy - ay) * ey) / ee[i], 0.0), 1.0)
         fx = ax + t * ex
         fy = ay + t * ey
-        edge_dist[i] = math.hypot(fx - vdx, fy - vdy)
+        edge_dist[i] = np.hypot(fx - vdx, fy - vdy)
         cheap[m, 0] = fx + EPS * en[i, 0]
         cheap[m, 1] = fy + EPS * en[i, 1]
         m += 1
@@ -690,7 +690,7 @@ def _cheap_candidates(vdx, vdy, a, e, en, ee, u, heading, full, dlx, dly, drx, d
     cheap[m, 0] = 0.0  # the reachable set's boundary: origin, v_d scaled to u, sector corners, projections
     cheap[m, 1] = 0.0
     m += 1
-    nd = math.hypot(vdx, vdy)
+    nd = np.hypot(vdx, vdy)
     if nd > 1e-12:
         f = u / nd
         cheap[m, 0] = vdx * f
@@ -712,7 +712,7 @@ def _cheap_candidates(vdx, vdy, a, e, en, ee, u, heading, full, dlx, dly, drx, d
             m += 1
         for i in range(ne):  # edges ∩ sector edges (segments origin -> u·d)
             ax, ay, ex, ey = a[i, 0], a[i, 1], e[i, 0], e[i, 1]
-            pn = math.hypot(en[i, 0], en[i, 1])
+            pn = np.hypot(en[i, 0], en[i, 1])
             if not pn > 0.0:
                 pn = 1.0
             for side in range(2):
@@ -758,7 +758,7 @@ def _edge_pairs(a, e, en, near):
                 continue
             qx = en[i, 0] + en[j, 0]
             qy = en[i, 1] + en[j, 1]
-            pn = math.hypot(qx, qy)
+            pn = np.hypot(qx, qy)
             if not pn > 0.0:
                 pn = 1.0
             pts[npts, 0] = ax + t * ex + EPS * (qx / pn)
@@ -777,7 +777,7 @@ def _ring_points(vdx, vdy, u, heading, ring_y, ring_speeds):
         if i < nsp - 1:
             r = u * ring_speeds[i]
         else:
-            r = u * (min(math.hypot(vdx, vdy), 1.0 * u) / max(u, 1e-12))
+            r = u * (min(np.hypot(vdx, vdy), 1.0 * u) / max(u, 1e-12))
         for q in range(na):
             ang = heading + ring_y[q]
             ring[i * na + q, 0] = r * math.cos(ang)
@@ -802,7 +802,7 @@ def boxed_pick(pool, vdx, vdy, p_rel, v_o, radius, u):
             if t < ttc:
                 ttc = t
         score = np.rint(ttc * 1e6) / 1e6  # np.round(ttc, 6)
-        dist = math.hypot(x - vdx, y - vdy)
+        dist = np.hypot(x - vdx, y - vdy)
         if i == 0 or score > best_score or (score == best_score and dist < best_dist):
             pick = i
             best_score = score
@@ -857,7 +857,7 @@ def pair_candidates(vd, a, e, en, edge_dist, best, u, heading, s):
     """
     vdx = vd[0]
     vdy = vd[1]
-    d_best = math.hypot(best[0] - vdx, best[1] - vdy) if best.shape[0] else np.inf
+    d_best = np.hypot(best[0] - vdx, best[1] - vdy) if best.shape[0] else np.inf
     near = np.flatnonzero(edge_dist < d_best)
     if near.shape[0] > MAX_PAIR_EDGES:
         near = near[np.argsort(edge_dist[near], kind="mergesort")[:MAX_PAIR_EDGES]]

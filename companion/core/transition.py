@@ -54,7 +54,7 @@ def _sign(x):
 @njit
 def _turn(cx, cy, own_psi, own_speed, min_heading_speed):
     """Signed short-way turn Δψ to the candidate's course (0 below min_heading_speed), |c|, |c| − own speed."""
-    speed_c = math.hypot(cx, cy)
+    speed_c = np.hypot(cx, cy)
     x = math.pi - (math.atan2(cy, cx) - own_psi)
     w = np.fmod(x, TWO_PI)  # np.mod (floor-mod): (−π, π] after π − ·
     if w != 0.0:
@@ -105,7 +105,7 @@ def _reach_clearance(q, p_rel, reach_r):
         for j in range(n):
             best = np.inf
             for s in range(kr):
-                d = math.hypot(q[i, s, 0] - p_rel[j, 0], q[i, s, 1] - p_rel[j, 1]) - reach_r[s, j]
+                d = np.hypot(q[i, s, 0] - p_rel[j, 0], q[i, s, 1] - p_rel[j, 1]) - reach_r[s, j]
                 if d < best:
                     best = d
             out[i, j] = best
@@ -120,7 +120,7 @@ def _blocking(c, q, t, tgt, keep, min_heading_speed, p_rel, reach_r, reach_keep)
     kr = reach_r.shape[0]
     out = np.zeros((m, n), dtype=np.bool_)
     for i in range(m):
-        wait = kr > 0 and math.hypot(c[i, 0], c[i, 1]) < min_heading_speed
+        wait = kr > 0 and np.hypot(c[i, 0], c[i, 1]) < min_heading_speed
         for j in range(n):
             way = np.inf
             at_once = np.inf
@@ -139,7 +139,7 @@ def _blocking(c, q, t, tgt, keep, min_heading_speed, p_rel, reach_r, reach_keep)
             if wait and not blocked:
                 best = np.inf
                 for s in range(kr):
-                    d = math.hypot(q[i, s, 0] - p_rel[j, 0], q[i, s, 1] - p_rel[j, 1]) - reach_r[s, j]
+                    d = np.hypot(q[i, s, 0] - p_rel[j, 0], q[i, s, 1] - p_rel[j, 1]) - reach_r[s, j]
                     if d < best:
                         best = d
                 blocked = best < reach_keep[j]
