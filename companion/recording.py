@@ -61,7 +61,7 @@ TUNNEL_BYTES = 128
 PREFIX = "companion"
 
 DECISION_FIELDS = ("v_d_n", "v_d_e", "v_r_n", "v_r_e", "u_c", "psi_c", "state", "boxed_in", "goal_reached",
-                   "candidates", "tau_surge", "tau_yaw", "saturated")
+                   "candidates", "tau_surge", "tau_yaw", "saturated", "u_dot_p", "psi_ddot_p", "u_dot", "psi_ddot")
 TARGET_FIELDS = ("mmsi_hi", "mmsi_lo", "mu_comp", "tcpa", "dcpa", "active", "encounter")
 TARGETS_PER_CHUNK = 58 // len(TARGET_FIELDS)  # DEBUG_FLOAT_ARRAY carries 58 floats
 MMSI_SPLIT = 100_000  # an MMSI (9 digits) as two float32-exact parts
@@ -296,22 +296,10 @@ class Recorder:
 
     def decision(self, t_us: int, diag: Any, state_code: int) -> None:
         """One avoidance decision (`companion.core.types.Diagnostics`) with the failsafe state's code."""
-        from companion.core.colregs import Encounter  # noqa: PLC0415 - the recorder is an edge module
-
         self.counts.decisions += 1
-        n = len(diag.target_ids)
-        head = [diag.v_d[0], diag.v_d[1], diag.v_r[0], diag.v_r[1], diag.u_c, diag.psi_c, state_code,
-                float(diag.boxed_in), float(diag.goal_reached), diag.candidates, diag.tau_surge, diag.tau_yaw,
-                float(diag.saturated)]
+        head, rows = decision_values(diag, state_code)
         ts = self._ts(t_us)
-        self._entry(ts, self._debug_array(t_us, "CA_DEC", n, head))
-        rows: list[float] = []
-        for i in range(n):
-            mmsi = int(diag.target_ids[i])
-            enc = diag.encounter[i] if i < len(diag.encounter) else "none"
-            code = int(Encounter[enc.upper()]) if enc.upper() in Encounter.__members__ else -1
-            rows.extend([mmsi // MMSI_SPLIT, mmsi % MMSI_SPLIT, diag.mu_comp[i], diag.tcpa[i], diag.dcpa[i],
-                         float(bool(diag.active[i])) if i < len(diag.active) else 0.0, code])
+        self._entry(ts, self._debug_array(t_us, "CA_DEC", len(diag.target_ids), head))
         per = TARGETS_PER_CHUNK * len(TARGET_FIELDS)
         for k in range(0, len(rows), per):
             self._entry(ts, self._debug_array(t_us, "CA_TGT", k // len(TARGET_FIELDS), rows[k:k + per]))
@@ -320,6 +308,24 @@ class Recorder:
         data = [float(v) for v in values] + [0.0] * (58 - len(values))
         return self._enc.debug_float_array_encode(int(t_us), name.encode(), int(array_id) & 0xFFFF,
                                                   data).pack(self._enc)
+
+
+def decision_values(diag: Any, state_code: int) -> tuple[list[float], list[float]]:
+    """A decision as the log stores it: `DECISION_FIELDS` and, per target, `TARGET_FIELDS` (float values; the
+    log keeps them as float32). Replay encodes its decisions with this too."""
+    from companion.core.colregs import Encounter  # noqa: PLC0415 - the recorder is an edge module
+
+    head = [diag.v_d[0], diag.v_d[1], diag.v_r[0], diag.v_r[1], diag.u_c, diag.psi_c, state_code,
+            float(diag.boxed_in), float(diag.goal_reached), diag.candidates, diag.tau_surge, diag.tau_yaw,
+            float(diag.saturated), diag.u_dot_p, diag.psi_ddot_p, diag.u_dot, diag.psi_ddot]
+    rows: list[float] = []
+    for i in range(len(diag.target_ids)):
+        mmsi = int(diag.target_ids[i])
+        enc = diag.encounter[i] if i < len(diag.encounter) else "none"
+        code = int(Encounter[enc.upper()]) if enc.upper() in Encounter.__members__ else -1
+        rows.extend([mmsi // MMSI_SPLIT, mmsi % MMSI_SPLIT, diag.mu_comp[i], diag.tcpa[i], diag.dcpa[i],
+                     float(bool(diag.active[i])) if i < len(diag.active) else 0.0, code])
+    return head, rows
 
 
 # --------------------------------------------------------------------------- reading

@@ -32,6 +32,7 @@ from companion.recording import (
     PAYLOAD_NMEA_CONT,
     PAYLOAD_START,
     TARGET_FIELDS,
+    decision_values,
     read_tlog,
     tunnel_text,
 )
@@ -77,19 +78,8 @@ class ReplayResult:
 
 
 def decision_vector(diag, state_code: int) -> np.ndarray:
-    """A decision as the recorder stores it: CA_DEC's fields then each target's, as float32."""
-    from companion.core.colregs import Encounter  # noqa: PLC0415
-
-    head = [diag.v_d[0], diag.v_d[1], diag.v_r[0], diag.v_r[1], diag.u_c, diag.psi_c, state_code,
-            float(diag.boxed_in), float(diag.goal_reached), diag.candidates, diag.tau_surge, diag.tau_yaw,
-            float(diag.saturated)]
-    rows: list[float] = []
-    for i in range(len(diag.target_ids)):
-        mmsi = int(diag.target_ids[i])
-        enc = diag.encounter[i] if i < len(diag.encounter) else "none"
-        code = int(Encounter[enc.upper()]) if enc.upper() in Encounter.__members__ else -1
-        rows.extend([mmsi // 100_000, mmsi % 100_000, diag.mu_comp[i], diag.tcpa[i], diag.dcpa[i],
-                     float(bool(diag.active[i])) if i < len(diag.active) else 0.0, code])
+    """A decision as the recorder stores it (`companion.recording.decision_values`), as float32."""
+    head, rows = decision_values(diag, state_code)
     return np.array(head + rows, dtype=np.float32)
 
 
@@ -310,7 +300,8 @@ def _compare(res: ReplayResult, recorded, replayed) -> None:
                 nf, nt = len(DECISION_FIELDS), len(TARGET_FIELDS)
                 res.first_diff = DecisionDiff(tr, "n_targets", float((vr.size - nf) // nt), float((vp.size - nf) // nt))
             else:
-                i = int(np.flatnonzero(vr != vp)[0]) if np.any(vr != vp) else 0
+                bits = vr.view(np.uint32) != vp.view(np.uint32)  # bit patterns: a NaN equals itself
+                i = int(np.flatnonzero(bits)[0]) if np.any(bits) else 0
                 res.first_diff = DecisionDiff(tr, field_name(i), float(vr[i]), float(vp[i]))
     if res.first_diff is None and len(recorded) != len(replayed):
         k = min(len(recorded), len(replayed))

@@ -24,7 +24,17 @@ import numpy as np
 from companion.analysis.samples import DecisionSamples, OwnSamples, TargetSamples, runlog_from_samples
 from companion.config import ConfigError, MethodConfig, build, load_boat, load_method
 from companion.core.geometry import geodetic_to_ned
-from companion.recording import PAYLOAD_NMEA, PAYLOAD_NMEA_CONT, decode_decision, decode_targets, read_tlog
+from companion.recording import (
+    PAYLOAD_NMEA,
+    PAYLOAD_NMEA_CONT,
+    PAYLOAD_OWN,
+    PAYLOAD_REPORT,
+    decode_decision,
+    decode_targets,
+    read_tlog,
+    unpack_own,
+    unpack_report,
+)
 
 US = 1_000_000
 GPS_EPOCH_S = 315_964_800  # 1980-01-06 UTC
@@ -49,6 +59,8 @@ class LogContent:
     decisions: list[tuple[float, dict, list[dict]]] = field(default_factory=list)
     thrust_t: list[float] = field(default_factory=list)
     thrust: list[tuple[float, float]] = field(default_factory=list)
+    own_ned: list[tuple[float, float]] = field(default_factory=list)  # a simulated run's exact own states
+    sim_reports: list[object] = field(default_factory=list)  # a simulated run's exact TargetReports
     header: dict | None = None
     start: dict | None = None
     t0_epoch_s: float | None = None
@@ -92,6 +104,15 @@ def read_tlog_content(path: Path) -> LogContent:
             c.psi.append(float(m.yaw))
         elif typ == "AIS_VESSEL":
             c.ais_vessel.append((t, m))
+        elif typ == "TUNNEL" and m.payload_type == PAYLOAD_OWN:
+            o = unpack_own(m)
+            c.own_t.append(t)
+            c.own_ned.append((o.x, o.y))
+            c.own_v.append((o.vn, o.ve))
+            c.psi_t.append(t)
+            c.psi.append(o.psi)
+        elif typ == "TUNNEL" and m.payload_type == PAYLOAD_REPORT:
+            c.sim_reports.append(unpack_report(m))
         elif typ == "TUNNEL" and m.payload_type == PAYLOAD_NMEA:
             c.nmea.append((t, bytes(m.payload[:m.payload_length]).decode("ascii", errors="replace")))
         elif typ == "TUNNEL" and m.payload_type == PAYLOAD_NMEA_CONT and c.nmea:
@@ -193,6 +214,7 @@ def targets_from(c: LogContent, origin, own_mmsi: int | None, tracker_cfg) -> li
         dec = AISDecoder(own_mmsi=own_mmsi, origin=origin)
         for t, line in c.nmea:
             reports += dec.feed_lines([line], int(round(t * US)))
+    reports += list(c.sim_reports)
     by_id: dict[int, list] = {}
     for r in reports:
         by_id.setdefault(int(r.target_id), []).append(r)
@@ -226,9 +248,13 @@ def build_runlog(paths: list[Path], ais: Path | None, method_name: str | None, b
         raise ReportError("the log has no own-ship position (GLOBAL_POSITION_INT / DataFlash GPS)")
     # method and boat: the log's own (flight-recorder header), else the options / defaults
     method, boat = _method_and_boat(c, method_name, boat_name)
-    origin = tuple(c.start["origin"]) if c.start and c.start.get("origin") else (*c.own_latlon[0], 0.0)
-    ll = np.array(c.own_latlon)
-    ned = np.array([geodetic_to_ned(a, b, origin) for a, b in ll], dtype=float).reshape(-1, 2)
+    origin = (tuple(c.start["origin"]) if c.start and c.start.get("origin")
+              else (*c.own_latlon[0], 0.0) if c.own_latlon else None)
+    if c.own_ned:  # a simulated run: its local frame as it was
+        ned = np.array(c.own_ned, dtype=float).reshape(-1, 2)
+    else:
+        ll = np.array(c.own_latlon)
+        ned = np.array([geodetic_to_ned(a, b, origin) for a, b in ll], dtype=float).reshape(-1, 2)
     own = OwnSamples(np.array(c.own_t), ned, np.array(c.own_v, dtype=float), np.array(c.psi_t), np.array(c.psi))
     if not c.psi_t:
         c.notes.append("no ATTITUDE/ATT: heading taken from the course over ground")
@@ -250,6 +276,7 @@ def build_runlog(paths: list[Path], ais: Path | None, method_name: str | None, b
                 a.append(t)
                 b.append(row["mu_comp"])
         dec.mu = {k: (np.array(a), np.array(b)) for k, (a, b) in per.items()}
+        dec.accel = {k: np.array([x.get(k, np.nan) for x in h]) for k in ("u_dot_p", "psi_ddot_p", "u_dot", "psi_ddot")}
     else:
         c.notes.append("no decision records (not a companion flight-recorder log): commanded heading/speed and "
                        "mu_comp are not shown; risk is recomputed from the tracks")
@@ -339,6 +366,10 @@ def main(argv: list[str] | None = None) -> int:
         out.mkdir(parents=True, exist_ok=True)
         figures.append(trajectory_figure(log, out / "trajectory.png", metrics=metrics, title=paths[0].name))
         figures.append(timeseries_figure(log, out / "timeseries.png", mu_on=method.colregs.mu_on, title=paths[0].name))
+        if log.extra.get("accel"):
+            from companion.analysis.plots import acceleration_figure  # noqa: PLC0415
+
+            figures.append(acceleration_figure(log, out / "accelerations.png", title=paths[0].name))
         if args.plot:
             print(f"figures: {', '.join(str(f) for f in figures)}")
     if args.json:

@@ -10,6 +10,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from companion.recording import PAYLOAD_NMEA, read_tlog, tunnel_text
@@ -124,6 +125,18 @@ def test_lockstep_run_records_and_replays_bit_exact(tmp_path):
     assert other.returncode == 1
     k = json.loads((tmp_path / "k.json").read_text())
     assert k["differing"] > 0 and k["first_diff"]["tick_t_us"] > 0
+    # the report on the same log: the paper's Figs 16-19 kinds, planned vs feedback accelerations included
+    rep = subprocess.run([sys.executable, "-m", "companion.cli", "report", str(log), "--plot", str(tmp_path / "fig")],
+                         capture_output=True, text=True, timeout=600, env=_env(), cwd=ROOT)
+    assert rep.returncode == 0, rep.stdout + rep.stderr
+    assert {p.name for p in (tmp_path / "fig").glob("*.png")} == {"trajectory.png", "timeseries.png",
+                                                                  "accelerations.png"}
+    from companion.recording import decode_decision
+
+    decs = [decode_decision(m) for _, m in read_tlog(log).entries if m.get_type() == "DEBUG_FLOAT_ARRAY"
+            and m.name == "CA_DEC"]
+    assert all(np.isfinite(d["u_dot_p"]) and np.isfinite(d["psi_ddot"]) for d in decs)
+    assert len({round(d["psi_ddot_p"], 6) for d in decs}) > 10  # the planned yaw acceleration moves
     (row,) = k["what_if"]["targets"]  # the scenario re-run with its seed, κ 20 s and 40 s
     assert row["before"]["type"] == "head-on" and row["before"]["side"] == "port"
     assert row["after"]["cpa_m"] != row["before"]["cpa_m"]

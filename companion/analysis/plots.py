@@ -223,4 +223,30 @@ def timeseries_figure(log: RunLog, path, *, mu_on: float | None = None, title: s
     return _save(fig, path)
 
 
-__all__ = ["trajectory_figure", "timeseries_figure"]
+def acceleration_figure(log: RunLog, path, *, title: str | None = None) -> Path:
+    """The paper's Figs 17 and 19: planned (Eqs 26-27) vs feedback-estimated surge and yaw accelerations of the
+    SPAE controller, from the decision records (``log.extra["accel"]``: u_dot_p, u_dot, psi_ddot_p, psi_ddot); PNG."""
+    t = np.asarray(log.t, dtype=float)
+    acc = log.extra.get("accel") or {}
+    fig = Figure(figsize=(9.0, 5.5), dpi=100)
+    axs = fig.subplots(2, 1, sharex=True)
+    for ax, (planned, measured, label) in zip(axs, (("u_dot_p", "u_dot", "surge acceleration (m/s²)"),
+                                                   ("psi_ddot_p", "psi_ddot", "yaw acceleration (rad/s²)")), strict=True):
+        p, m = acc.get(planned), acc.get(measured)
+        if p is not None and np.any(np.isfinite(p)):
+            ax.plot(t, m, color="black", lw=0.9, label="feedback estimate")
+            ax.plot(t, p, color="tab:blue", lw=0.9, ls="--", label="planned")
+        else:
+            ax.text(0.5, 0.5, "no controller records (guided output or a foreign log)", transform=ax.transAxes,
+                    ha="center", va="center", color="0.4")
+        ax.set_ylabel(label)
+        ax.grid(True, lw=0.3, alpha=0.5)
+        if ax.get_legend_handles_labels()[0]:
+            ax.legend(loc="upper right", fontsize=7)
+    axs[1].set_xlabel("time (s)")
+    axs[0].set_title(title or f"{log.scenario} — {log.method}")
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+__all__ = ["acceleration_figure", "trajectory_figure", "timeseries_figure"]

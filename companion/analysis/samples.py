@@ -45,6 +45,8 @@ class DecisionSamples:
     u_c: np.ndarray = field(default_factory=lambda: np.zeros(0))
     boxed_in: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=bool))
     mu: dict[int, tuple[np.ndarray, np.ndarray]] = field(default_factory=dict)  # id -> (t, mu)
+    # SPAE per decision (NaN where the log has none): planned (Eqs 26-27) and feedback-estimated accelerations
+    accel: dict[str, np.ndarray] = field(default_factory=dict)  # u_dot_p, psi_ddot_p, u_dot, psi_ddot
 
 
 def _interp(tq: np.ndarray, t: np.ndarray, y: np.ndarray) -> np.ndarray:
@@ -128,9 +130,10 @@ def runlog_from_samples(own: OwnSamples, targets: list[TargetSamples], *, own_ra
     else:
         cmd = np.full((len(t), 2), np.nan)
     u = np.hypot(v[:, 0], v[:, 1])
+    accel = {k: _hold(t, d.t, a) for k, a in d.accel.items()} if len(d.t) else {}
     if route is None or len(route) < 2:
         route = np.array([p[0], p[-1]])
     return RunLog(scenario=name, method=method, seed=0, t=t - t[0], own=own_track, targets=tracks,
                   route=np.asarray(route, dtype=float), psi_d=psi_d, u_d=u_d, psi_c=psi_c, u_c=u_c, u=u,
                   mu_comp=mu, thrust_cmd=cmd, boxed_in=boxed, sim_time_s=float(t[-1] - t[0]),
-                  extra={"t0_s": float(t[0])})
+                  extra={"t0_s": float(t[0]), "accel": accel})

@@ -67,6 +67,8 @@ class ControlOutput:
     r: float = 0.0  # yaw rate used, rad/s
     u_dot: float = 0.0  # feedback surge acceleration, m/s^2
     psi_ddot: float = 0.0  # feedback yaw acceleration, rad/s^2
+    u_dot_p: float = 0.0  # m/s^2, planned surge acceleration (Eq 26)
+    psi_ddot_p: float = 0.0  # rad/s^2, planned yaw acceleration (Eq 27)
     d_u_hat: float = 0.0  # N, estimate after this tick (serves the next)
     d_psi_hat: float = 0.0  # N m
     allocation: Allocation | None = None
@@ -247,6 +249,8 @@ class Controller:
             r=r,
             u_dot=u_dot,
             psi_ddot=psi_ddot,
+            u_dot_p=self.spae.u_dot_p,
+            psi_ddot_p=self.spae.psi_ddot_p,
             d_u_hat=self.spae.d_u_hat,
             d_psi_hat=self.spae.d_psi_hat,
             allocation=alloc,

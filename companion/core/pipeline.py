@@ -348,6 +348,10 @@ class Pipeline:
                 "tau_surge": float(out.tau_surge),
                 "tau_yaw": float(out.tau_yaw),
                 "saturated": bool(out.saturated),
+                "u_dot_p": float(out.u_dot_p),
+                "psi_ddot_p": float(out.psi_ddot_p),
+                "u_dot": float(out.u_dot),
+                "psi_ddot": float(out.psi_ddot),
                 "avoidance_ran": fresh,
             }
         )

@@ -144,5 +144,10 @@ class Diagnostics:
     tau_surge: float = 0.0
     tau_yaw: float = 0.0
     saturated: bool = False  # allocation saturated (yaw kept, surge given up)
+    # SPAE this tick (NaN where no controller ran: the guided outputs): planned (Eqs 26-27) and feedback accelerations
+    u_dot_p: float = float("nan")  # m/s^2
+    psi_ddot_p: float = float("nan")  # rad/s^2
+    u_dot: float = float("nan")  # m/s^2
+    psi_ddot: float = float("nan")  # rad/s^2
     avoidance_ran: bool = False  # this tick recomputed v_R (avoidance may run slower than control)
     goal_reached: bool = False
