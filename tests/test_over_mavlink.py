@@ -61,13 +61,20 @@ def test_daemon_config_for_a_scenario_loads(tmp_path):
 @pytest.mark.interop
 @pytest.mark.skipif(shutil.which("sitl") is None, reason="`sitl` console script not installed")
 def test_head_on_over_mavlink_like_lockstep(tmp_path, monkeypatch, capsys):
-    # the speed-up `companion sim` calibrates at start (printed in the table)
     monkeypatch.setattr(mr, "run_over_mavlink", functools.partial(mr.run_over_mavlink, workdir=tmp_path / "run"))
     out_m, out_l = tmp_path / "mavlink.json", tmp_path / "lockstep.json"
-    rc = simcli.main(["sea_head_on_ship", "--over-mavlink", "--duration", DURATION, "--json", str(out_m)])
-    table = capsys.readouterr().out
-    print(table)
-    assert rc == 0, table  # 4: the run did not keep its rates at the calibrated speed-up (the figures are above)
+    # first at the speed-up `companion sim` calibrates at start; after an INVALID run (exit 4: the machine got
+    # busier) at half of it, as the CLI advises, at most three runs
+    argv = ["sea_head_on_ship", "--over-mavlink", "--duration", DURATION, "--json", str(out_m)]
+    speedup = None
+    for _ in range(3):
+        rc = simcli.main(argv + ([] if speedup is None else ["--speedup", repr(speedup)]))
+        table = capsys.readouterr().out
+        print(table)
+        if rc != 4:
+            break
+        speedup = max(0.5, json.loads(out_m.read_text())["validity"]["speedup"] / 2.0)
+    assert rc == 0, table
     assert "VALID" in table and "INVALID" not in table
     assert simcli.main(["sea_head_on_ship", "--duration", DURATION, "--json", str(out_l)]) == 0
     m, lock = json.loads(out_m.read_text()), json.loads(out_l.read_text())
