@@ -67,13 +67,15 @@ def test_head_on_over_mavlink_like_lockstep(tmp_path, monkeypatch, capsys):
     # busier) at half of it, as the CLI advises, at most three runs
     argv = ["sea_head_on_ship", "--over-mavlink", "--duration", DURATION, "--json", str(out_m)]
     speedup = None
+    tables = []
     for _ in range(3):
         rc = simcli.main(argv + ([] if speedup is None else ["--speedup", repr(speedup)]))
-        table = capsys.readouterr().out
-        print(table)
+        tables.append(capsys.readouterr().out)
         if rc != 4:
             break
         speedup = max(0.5, json.loads(out_m.read_text())["validity"]["speedup"] / 2.0)
+    print("\n".join(tables))  # after the loop: a print inside it would be captured into the next run's output
+    table = tables[-1]
     assert rc == 0, table
     assert "VALID" in table and "INVALID" not in table
     assert simcli.main(["sea_head_on_ship", "--duration", DURATION, "--json", str(out_l)]) == 0
