@@ -221,6 +221,8 @@ def _run(scenario, method, seed, duration, speedup, output_mode, origin, work: P
     port = free_udp_port()
     truth_path, dec_path, stats_path = work / "truth.jsonl", work / "decisions.jsonl", work / "daemon_stats.json"
     vstats_path = work / "vehicle_stats.json"
+    for stale in (truth_path, dec_path, stats_path, vstats_path):  # a previous run's in the same workdir
+        stale.unlink(missing_ok=True)
     cfg_path = work / "daemon.toml"
     setpoint_hz = setpoint_rate_hz(scenario, output_mode)
     cfg_path.write_text(daemon_config_text(scenario, method, port, output_mode=output_mode, origin=origin,
@@ -317,8 +319,11 @@ def run_until_valid(scenario, method: str = "tvo", *, speedup: float | None = No
         cal = calibrate(scenario, method)
         speedup = cal.speedup
     tried: list[list] = []
+    workdir = kw.pop("workdir", None)
     while True:
-        log = run_over_mavlink(scenario, method, speedup=speedup, **kw)
+        # a fresh directory per run: the goal check reads the decision log, a previous run's would end this one
+        wd = None if workdir is None else Path(workdir) / f"run{len(tried) + 1}"
+        log = run_over_mavlink(scenario, method, speedup=speedup, workdir=wd, **kw)
         tried.append([speedup, bool(log.extra["validity"]["valid"])])
         if tried[-1][1] or len(tried) >= attempts or speedup <= MIN_SPEEDUP:
             break
