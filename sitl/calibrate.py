@@ -10,13 +10,13 @@ and on this machine as loaded now:
 - the daemon's side: ``Pipeline.step`` control ticks and ``Pipeline.decide`` calls with the scenario's
   number of targets in close quarters (closing head-on at three times the summed radii, the costly case).
 
-- the scheduler: how late a 1 ms sleep wakes up (p99 of a few hundred; on a loaded machine this, not the
-  work, is what makes a 100 Hz loop miss its ticks at a speed-up).
+- the scheduler: how late a 1 ms sleep wakes up (p99.5 of 1000; on a loaded machine this, not the work, is
+  what makes a 100 Hz loop miss its ticks at a speed-up).
 
 Two limits, the smaller wins: the CPU share, ``1 / (SAFETY × (vehicle + daemon))`` with both as wall seconds
 per simulated second (the two processes may share one core); and the tick budget, each process's control
-period / speed-up ≥ ``SAFETY × (its work per step + the wake-up delay)`` (a tick that starts a whole period
-late is an overrun). Rounded down to 0.5, at most ``MAX_SPEEDUP``, at least ``MIN_SPEEDUP``. The run itself
+period / speed-up ≥ ``SAFETY × (its longest step's work + the wake-up delay)`` (the daemon's longest tick is
+a control tick plus a close-quarters decision: it must end within one control period). Rounded down to 0.5, at most ``MAX_SPEEDUP``, at least ``MIN_SPEEDUP``. The run itself
 then checks that it held (sitl/run_validity.py).
 """
 
@@ -41,7 +41,7 @@ class Calibration:
     tick_ms: float  # one control tick (no avoidance), wall ms
     decide_ms: float  # one close-quarters decision, wall ms
     step_ms: float  # one vehicle step, wall ms
-    wake_p99_ms: float  # how late a 1 ms sleep woke up, p99, wall ms
+    wake_p99_ms: float  # how late a 1 ms sleep woke up, p99.5, wall ms
     cpu_speedup: float  # the CPU-share limit
     tick_speedup: float  # the tick-budget limit
     wall_s: float  # the calibration's own wall time
@@ -50,7 +50,7 @@ class Calibration:
         return (f"speed-up {self.speedup:g} (calibrated now: vehicle step {self.step_ms:.2f} ms, control tick "
                 f"{self.tick_ms:.2f} ms, close-quarters decision {self.decide_ms:.2f} ms -> "
                 f"{self.vehicle_ms_per_sim_s + self.daemon_ms_per_sim_s:.0f} ms wall per simulated s, CPU limit "
-                f"{self.cpu_speedup:.1f}; wake-up delay p99 {self.wake_p99_ms:.2f} ms, tick limit "
+                f"{self.cpu_speedup:.1f}; wake-up delay p99.5 {self.wake_p99_ms:.2f} ms, tick limit "
                 f"{self.tick_speedup:.1f}; safety factor {SAFETY:g})")
 
     def to_dict(self) -> dict:
@@ -126,16 +126,19 @@ def _time_vehicle(scenario, method: str, n_steps: int) -> float:
 
 
 def _wake_delay_p99_ms(n: int) -> float:
+    """p99.5 of how late a 1 ms sleep wakes: a high percentile over ~1 s, because on a shared machine the load
+    comes in bursts and a run needs its ticks on time through them (p99 of 300 sleeps caught a quiet moment
+    and gave K = 9 where the run held at 1-2)."""
     late = np.empty(n)
     for i in range(n):
         w = time.perf_counter()
         time.sleep(0.001)
         late[i] = time.perf_counter() - w - 0.001
-    return float(np.percentile(late, 99)) * 1e3
+    return float(np.percentile(late, 99.5)) * 1e3
 
 
 def calibrate(scenario, method: str = "tvo", *, n_ticks: int = 300, n_decide: int = 100,
-              n_steps: int = 300, n_sleeps: int = 300) -> Calibration:
+              n_steps: int = 300, n_sleeps: int = 1000) -> Calibration:
     """Measure now; see the module docstring. Takes ~1-3 s of wall time."""
     from companion.core import jit
 
@@ -147,7 +150,9 @@ def calibrate(scenario, method: str = "tvo", *, n_ticks: int = 300, n_decide: in
     vehicle = step_ms / scenario.dt_s
     daemon = tick_ms * control_hz + decide_ms * avoid_hz
     cpu = 1000.0 / (SAFETY * (vehicle + daemon))
-    daemon_tick_ms = daemon / control_hz  # per control period, the decisions spread over it
+    # the tick that decides must end within one control period too (the latency check), so the worst tick
+    # (control + a close-quarters decision), not the average, has to fit the budget
+    daemon_tick_ms = tick_ms + decide_ms
     tick = min(1000.0 / control_hz / (SAFETY * (daemon_tick_ms + wake_ms)),
                scenario.dt_s * 1000.0 / (SAFETY * (step_ms + wake_ms)))
     k = min(MAX_SPEEDUP, max(MIN_SPEEDUP, math.floor(min(cpu, tick) * 2.0) / 2.0))

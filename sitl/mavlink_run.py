@@ -306,7 +306,7 @@ def _failed_run_validity(work: Path, control_dt_s: float, setpoint_hz: float, sp
     return v
 
 
-def run_until_valid(scenario, method: str = "tvo", *, speedup: float | None = None, attempts: int = 3,
+def run_until_valid(scenario, method: str = "tvo", *, speedup: float | None = None, attempts: int = 4,
                     **kw) -> RunLog:
     """``run_over_mavlink`` at ``speedup`` (None: `sitl.calibrate.calibrate` now), again at half the speed-up
     after an invalid run (the machine got busier), at most ``attempts`` runs, not below the calibration's
