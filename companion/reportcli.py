@@ -39,6 +39,7 @@ from companion.recording import (
 US = 1_000_000
 GPS_EPOCH_S = 315_964_800  # 1980-01-06 UTC
 GPS_LEAP_S = 18  # GPS - UTC since 2017
+KNOT_MPS = 1852.0 / 3600.0
 
 
 class ReportError(Exception):
@@ -60,6 +61,9 @@ class LogContent:
     thrust_t: list[float] = field(default_factory=list)
     thrust: list[tuple[float, float]] = field(default_factory=list)
     own_ned: list[tuple[float, float]] = field(default_factory=list)  # a simulated run's exact own states
+    df_ais: list[tuple[float, int, float, float, float, float]] = field(default_factory=list)  # AIS1: t, mmsi,
+    #   lat, lon (deg), SOG (m/s), COG (rad); NaN where "not available"
+    df_dims: dict[int, float] = field(default_factory=dict)  # AIS5: mmsi -> hull radius from the dimensions
     sim_reports: list[object] = field(default_factory=list)  # a simulated run's exact TargetReports
     header: dict | None = None
     start: dict | None = None
@@ -145,13 +149,13 @@ def read_dataflash_content(path: Path) -> LogContent:
     t0 = None
     while True:
         try:
-            m = log.recv_match(type=["GPS", "ATT"])
+            m = log.recv_match(type=["GPS", "ATT", "AIS1", "AIS5"])
         except Exception as exc:  # noqa: BLE001
             c.notes.append(f"{path.name}: read up to the damage: {exc}")
             break
         if m is None:
             break
-        t_us = getattr(m, "TimeUS", None)
+        t_us = getattr(m, "TimeUS", getattr(m, "US", None))
         if t_us is None:
             continue
         t0 = t_us if t0 is None else t0
@@ -166,7 +170,15 @@ def read_dataflash_content(path: Path) -> LogContent:
         elif m.get_type() == "ATT":
             c.psi_t.append(t)
             c.psi.append(math.radians(float(m.Yaw)))
-    c.notes.append("DataFlash log: no AIS records read (give the AIS capture with --ais FILE)")
+        elif m.get_type() == "AIS1":  # AP_AIS decoded position report (AIS_OPTIONS: log decoded)
+            sog = float("nan") if m.sog >= 1023 else m.sog * 0.1 * KNOT_MPS  # raw 0.1 kn
+            cog = float("nan") if m.cog >= 36000 else math.radians(m.cog / 100.0)  # logged in cdeg
+            c.df_ais.append((t, int(m.mmsi), float(m.lat), float(m.lon), sog, cog))
+        elif m.get_type() == "AIS5" and m.bow + m.stn > 0 and m.prt + m.str > 0:
+            c.df_dims[int(m.mmsi)] = 0.5 * math.hypot(m.bow + m.stn, m.prt + m.str)
+    if not c.df_ais:
+        c.notes.append("DataFlash log: no AIS1 records (ArduPilot logs them with AIS_OPTIONS 'log decoded'); "
+                       "give the AIS capture with --ais FILE")
     if c.t0_epoch_s is None:
         c.notes.append("DataFlash log: no GPS week/time: --ais lines cannot be placed in time")
     return c
@@ -215,6 +227,15 @@ def targets_from(c: LogContent, origin, own_mmsi: int | None, tracker_cfg) -> li
         for t, line in c.nmea:
             reports += dec.feed_lines([line], int(round(t * US)))
     reports += list(c.sim_reports)
+    from companion.core.types import TargetReport  # noqa: PLC0415
+
+    for t, mmsi, lat, lon, sog, cog in c.df_ais:
+        if origin is None:
+            break
+        n, e = geodetic_to_ned(lat, lon, origin)
+        vn, ve = (sog * math.cos(cog), sog * math.sin(cog)) if math.isfinite(sog + cog) else (math.nan, math.nan)
+        reports.append(TargetReport(target_id=mmsi, t_us=int(round(t * US)), x=float(n), y=float(e), vn=vn, ve=ve,
+                                    radius=c.df_dims.get(mmsi, math.nan)))
     by_id: dict[int, list] = {}
     for r in reports:
         by_id.setdefault(int(r.target_id), []).append(r)

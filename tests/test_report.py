@@ -51,7 +51,7 @@ def test_report_on_a_tlog_written_by_pymavlink_alone(tmp_path):
     assert page.count("data:image/png;base64,") == 2 and "What the log lacks" in page
 
 
-ST = {"Q": "Q", "B": "B", "L": "i", "f": "f", "I": "I", "H": "H"}
+ST = {"Q": "Q", "B": "B", "L": "i", "f": "f", "I": "I", "H": "H", "b": "b", "N": "16s", "Z": "64s"}
 
 
 def _df_fmt(type_id: int, name: str, fmt: str, cols: str) -> bytes:
@@ -70,10 +70,16 @@ def gps_time(epoch_s: float) -> tuple[int, int]:
     return week, int(round((gs - week * 604_800) * 1000))
 
 
-def write_dataflash(path: Path, boot_s: float) -> None:
-    """A DataFlash log with GPS (Lat/Lng as int 1e-7 deg, Spd, GCrs) and ATT (Yaw, deg), TimeUS from boot."""
+def write_dataflash(path: Path, boot_s: float, ais: bool = False) -> None:
+    """A DataFlash log with GPS (Lat/Lng as int 1e-7 deg, Spd, GCrs) and ATT (Yaw, deg), TimeUS from boot; with
+    ``ais``, AP_AIS's decoded records as ArduPilot writes them (AIS1 every 2 s, AIS5 once)."""
     data = _df_fmt(130, "GPS", "QBIHLLff", "TimeUS,Status,GMS,GWk,Lat,Lng,Spd,GCrs")
     data += _df_fmt(131, "ATT", "Qf", "TimeUS,Yaw")
+    if ais:  # formats from ArduPilot's libraries/AP_AIS/LogStructure.h
+        data += _df_fmt(132, "AIS1", "QBBIBbHbLLHHBBbI", "US,typ,rep,mmsi,nav,rot,sog,pos,lon,lat,cog,hed,sec,man,raim,rad")
+        data += _df_fmt(133, "AIS5", "QBIBINZBHHBBBBZB", "US,rep,mmsi,ver,imo,cal,nam,typ,bow,stn,prt,str,fix,dght,dst,dte")
+        data += _df_msg(133, "QBIBINZBHHBBBBZB", int(boot_s * 1e6), 0, MMSI, 0, 0, b"", b"TESTSHIP", 70, 6, 4, 2, 2, 1,
+                        0, b"", 0)
     for k in range(0, 401):  # 80 s at 5 Hz
         t = k / 5.0
         lat, lon = _ll(*own_at(t))
@@ -81,6 +87,10 @@ def write_dataflash(path: Path, boot_s: float) -> None:
         week, ms = gps_time(T0_EPOCH_S + t)
         data += _df_msg(130, "QBIHLLff", tu, 3, ms, week, round(lat * 1e7), round(lon * 1e7), 2.0, 0.0)
         data += _df_msg(131, "Qf", tu, 0.0)
+        if ais and k % 10 == 0:  # sog 0.1 kn, cog in cdeg (raw * 10), heading cdeg, lat/lon 1e-7 deg
+            slat, slon = _ll(*ship_at(t))
+            data += _df_msg(132, "QBBIBbHbLLHHBBbI", tu, 1, 0, MMSI, 0, -128, round(3.0 / 0.0514444), 1,
+                            round(slon * 1e7), round(slat * 1e7), 18000, 18000, 60, 0, 0, 0)
     path.write_bytes(data)
 
 
@@ -101,6 +111,16 @@ def test_report_on_a_dataflash_log_with_an_nmea_capture(tmp_path):
     assert r.returncode == 0, r.stdout + r.stderr
     out = json.loads((tmp_path / "m.json").read_text())
     _check_head_on_report(out)
+
+
+def test_report_on_a_dataflash_log_with_its_own_ais_records(tmp_path):
+    bin_log = tmp_path / "00000043.BIN"
+    write_dataflash(bin_log, boot_s=55.0, ais=True)
+    r = _run(str(bin_log), "--json", str(tmp_path / "m.json"))
+    assert r.returncode == 0, r.stdout + r.stderr
+    out = json.loads((tmp_path / "m.json").read_text())
+    _check_head_on_report(out)
+    assert not any("AIS1" in n for n in out["notes"])
 
 
 def test_report_errors_are_one_line(tmp_path):

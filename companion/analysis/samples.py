@@ -81,6 +81,8 @@ def target_track(tq: np.ndarray, s: TargetSamples, coast_s: float) -> VesselTrac
     """A target on the time base: interpolated between reports, dead-reckoned up to ``coast_s`` after."""
     order = np.argsort(s.t, kind="stable")
     t, p, v = s.t[order], s.p[order], s.v[order]
+    if len(t) >= 2 and not np.all(np.isfinite(v)):  # unknown velocity (AIS "not available"): from the positions
+        v = np.where(np.isfinite(v), v, np.gradient(p, t, axis=0))
     pq = _interp(tq, t, p)
     vq = _interp(tq, t, v)
     if len(t):
