@@ -230,15 +230,17 @@ def test_second_process_on_the_port_is_refused_with_one_line(tmp_path):
         with pytest.raises(OSError) as exc:
             mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}")
         assert exc.value.errno == errno.EADDRINUSE
-        # a second daemon with the same config: one line, exit 3, no traceback
+        # a second daemon with the same config: refused before it opens anything (the environment check of
+        # companion run): one line naming the key and the port, exit 2, no traceback
         d = daemon(tmp_path, daemon_config(tmp_path, port))
         rc = d.p.wait(60)
         d.stop()
     finally:
         link.close()
     err = [line for _t, s, line in d.snapshot() if s == "err"]
-    assert rc == 3, d.text()
-    assert f"companion run: port {port} on 127.0.0.1 is already in use" in "\n".join(err), d.text()
+    assert rc == 2, d.text()
+    (line,) = [ln for ln in err if ln.strip()]
+    assert "mavlink.connection" in line and f"127.0.0.1:{port}" in line and "in use" in line, line
     assert "Traceback" not in d.text()
 
 
