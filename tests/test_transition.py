@@ -84,3 +84,39 @@ def test_reach_blocks_waiting_beside_a_close_target_and_keeps_an_escape():
     # a target that cannot reach own ship's disc within the horizon adds nothing
     far = TransitionCheck(p * 3.0, v_o, radius, psi0, 0.0, LIMITS, 0.15, 0.25, 20.0, reach_s=8.0, u_max=0.95)
     assert far(np.vstack([wait, ahead])).all()
+
+
+# fig08_overtake_near at 42.8 s (old filterpy tracker): own ship at 0.434 m/s on 89.74 deg, already on (nearly)
+# the candidate's velocity; the target 8.9 m ahead, 1.7 m to port. Taken at once or by the way there, the closest
+# approach within the horizon is the same 3.8465 m (at the horizon's end) up to ~1e-14 m.
+_FIG08_P = np.array([[1.660346641415618, 8.81054799896784]])
+_FIG08_V_O = np.array([[0.01063764825524389, 0.16180872670800633]])
+_FIG08_PSI, _FIG08_U = 1.5662521050858755, 0.4341706374645806
+_FIG08_CAND = np.array([[0.0020610252749898, 0.43322170701804746]])
+
+
+def _fig08_check(p=_FIG08_P, psi=_FIG08_PSI, u=_FIG08_U):
+    return TransitionCheck(p, _FIG08_V_O, np.array([4.5]), psi, u, LIMITS, 0.15, 0.25, 20.0, 8.0, 1.0, 0.95)
+
+
+def test_a_way_there_as_close_as_the_candidate_up_to_rounding_does_not_block_it():
+    """The way there blocks only when it comes closer than the candidate taken at once by more than
+    WAY_TOL_M: equal up to rounding is the transition adding nothing. A strict ``<`` decided this candidate
+    (and with it the side own ship passed B on) on the tracker's last bits: scaling the state by 1 ± 1e-13
+    flipped it."""
+    results = set()
+    for k in range(-5, 6):
+        s = 1.0 + k * 1e-13
+        results.add(bool(_fig08_check(p=_FIG08_P * s, u=_FIG08_U * s)(_FIG08_CAND)[0]))
+    assert results == {True}
+
+
+def test_a_turn_toward_the_target_that_adds_real_closeness_still_blocks():
+    # the same scene, but own ship now heading 20 deg to port of the candidate (toward the target, 1.7 m to port):
+    # the way there, on along the heading while it turns back, comes ~9 cm closer than the candidate taken at once
+    check = _fig08_check(psi=_FIG08_PSI - math.radians(20.0))
+    q = check._paths(_FIG08_CAND)[0]
+    way = np.min(np.hypot(*(check.tgt[:, 0, :] - q).T))
+    at_once = np.min(np.hypot(*(check.tgt[:, 0, :] - check.t[:, None] * _FIG08_CAND[0]).T))
+    assert way < at_once - 0.05 and way < 4.5
+    assert not check(_FIG08_CAND)[0]

@@ -9,7 +9,7 @@ along its transition: own ship turns the short way (the heading controller does)
 acceleration and yaw-rate limits, changes speed at its surge-acceleration limit, and then holds the
 candidate; each nearby target moves on at its reported velocity. A candidate fails when that path comes
 closer to a target than r_R + r_o + margin (or than it is now, when it is already closer) and closer than
-the candidate taken at once would. A candidate below ``min_heading_speed`` (waiting: a crawl with the heading
+the candidate taken at once would (by more than ``WAY_TOL_M``). A candidate below ``min_heading_speed`` (waiting: a crawl with the heading
 held) must also keep out of each close target's reach, the disc it could cover in ``tvo.reach_horizon_s`` had
 it turned at once, by as much as the best escape at top speed would (less ``tvo.reach_slack_m``; at most by
 the radius): the straight-line prediction calls waiting beside a passing target free, and on the
@@ -36,6 +36,13 @@ from .jit import njit
 from .kernels import f64
 
 TWO_PI = 2.0 * math.pi
+# How much closer than the candidate taken at once the way there must come to count as adding to it (m). Where own
+# ship already holds (nearly) the candidate's course and speed, the way there *is* the straight line and the two
+# closest approaches are equal up to rounding (~1e-14 m); a strict ``way < at_once`` then blocked or passed the
+# candidate on the last bit of the tracker's output (fig08_overtake_near changed sides on R x (1 + 1e-12),
+# docs/perf-jit.md). 1 mm is far below anything the check is for (turns sweeping decimetres to metres into a
+# target's disc; report noise 0.2 m) and far above rounding.
+WAY_TOL_M = 1e-3
 
 
 @njit
@@ -113,7 +120,7 @@ def _reach_clearance(q, p_rel, reach_r):
 
 
 @njit
-def _blocking(c, q, t, tgt, keep, min_heading_speed, p_rel, reach_r, reach_keep):
+def _blocking(c, q, t, tgt, keep, min_heading_speed, p_rel, reach_r, reach_keep, way_tol):
     """(M, N) bool: TransitionCheck.blocking on the candidates c (M, 2) with their paths q (M, K, 2)."""
     m = c.shape[0]
     k, n = tgt.shape[0], tgt.shape[1]
@@ -135,7 +142,7 @@ def _blocking(c, q, t, tgt, keep, min_heading_speed, p_rel, reach_r, reach_keep)
                 d2 = dx * dx + dy * dy
                 if d2 < at_once:
                     at_once = d2
-            blocked = way < keep[j] * keep[j] and way < at_once
+            blocked = way < keep[j] * keep[j] and math.sqrt(way) < math.sqrt(at_once) - way_tol
             if wait and not blocked:
                 best = np.inf
                 for s in range(kr):
@@ -177,7 +184,8 @@ class TransitionCheck:
 
     A candidate is blocked by a target when, on the way there (turn and speed change, then the candidate held
     to the horizon), own ship comes closer to it than its radius (r_R + r_o + margin; than the distance now
-    where it is already closer) *and* closer than the candidate taken at once would: the check adds only what
+    where it is already closer) *and* closer than the candidate taken at once would, by more than ``WAY_TOL_M``
+    (equal up to rounding is not closer: own ship already on the candidate's velocity): the check adds only what
     the transition adds; the straight part stays the obstacle polygon's call (its truncation chord included),
     so the expansion's choice of side is kept.
     """
@@ -219,7 +227,7 @@ class TransitionCheck:
         or, for a waiting candidate (a crawl, heading held), it stays within the reach of a close target."""
         c = f64(cands).reshape(-1, 2)
         return _blocking(c, self._paths(c), self.t, self.tgt, self.keep, self.min_heading_speed, self.p_rel,
-                         self.reach_r, self.reach_keep)
+                         self.reach_r, self.reach_keep, WAY_TOL_M)
 
     def __call__(self, cands) -> np.ndarray:
         return ~np.any(self.blocking(cands), axis=1)
