@@ -37,12 +37,13 @@ from .kernels import f64
 
 TWO_PI = 2.0 * math.pi
 # How much closer than the candidate taken at once the way there must come to count as adding to it (m). Where own
-# ship already holds (nearly) the candidate's course and speed, the way there *is* the straight line and the two
-# closest approaches are equal up to rounding (~1e-14 m); a strict ``way < at_once`` then blocked or passed the
-# candidate on the last bit of the tracker's output (fig08_overtake_near changed sides on R x (1 + 1e-12),
-# docs/perf-jit.md). 1 mm is far below anything the check is for (turns sweeping decimetres to metres into a
-# target's disc; report noise 0.2 m) and far above rounding.
-WAY_TOL_M = 1e-3
+# ship already holds the candidate's course and speed (a crawl with the heading held; a candidate next to the
+# velocity it is on), the way there *is* the straight line and the two closest approaches are equal up to
+# rounding (~1e-14 m); a strict ``way < at_once`` then blocked or passed the candidate on the last bits of its
+# inputs (fig08_overtake_near changed sides with the tracker's R x (1 + 1e-12), docs/perf-jit.md). 1 um: seven
+# orders above that rounding, far below anything the check is for (turns sweeping decimetres to metres into a
+# target's disc; report noise 0.2 m).
+WAY_TOL_M = 1e-6
 
 
 @njit
