@@ -1,7 +1,8 @@
 """The avoidance path gives the answers recorded before it became one implementation (tests/golden/, issue 11).
 
 Bit for bit: every array of ``tests/golden/*.npz`` (recorded by tools/record_golden.py from commit 1d54ff6, when
-the numpy modules, the numba kernels and a frozen reference were three copies of the maths) is recomputed by
+the numpy modules, the numba kernels and a frozen reference were three copies of the maths; re-recorded on 0882dfd
+for the closed-form tracker and the transition check's tie tolerance, docs/perf-jit.md §5) is recomputed by
 ``tests/golden_avoidance.py`` and compared with ``np.array_equal`` (NaN equal to NaN). What the arrays are:
 see that module's docstring.
 """

@@ -7,7 +7,8 @@ Writes ``tests/golden/avoidance_units.npz`` (risk, obstacles, selections of seed
 ``tests/golden/avoidance_runs.npz`` (every ``Pipeline.decide`` of short lockstep runs of paper scenarios), both
 built by ``tests/golden_avoidance.py``; ``tests/test_golden_avoidance.py`` asserts them bit for bit. Re-record
 only on a deliberate change of the method's answers, and say in the commit why the answers changed.
-The files in the repository were recorded before issue 11 (one avoidance implementation), on commit 1d54ff6.
+The files were first recorded before issue 11 (one avoidance implementation), on commit 1d54ff6, and re-recorded
+on 0882dfd (the tracker's closed-form update; the transition check's rounding-tie tolerance): docs/perf-jit.md §5.
 """
 
 from __future__ import annotations
