@@ -102,7 +102,7 @@ def _fig08_check(p=_FIG08_P, psi=_FIG08_PSI, u=_FIG08_U):
 def test_a_way_there_as_close_as_the_candidate_up_to_rounding_does_not_block_it():
     """The way there blocks only when it comes closer than the candidate taken at once by more than
     WAY_TOL_M: equal up to rounding is the transition adding nothing. A strict ``<`` decided this candidate
-    (and with it the side own ship passed B on) on the tracker's last bits: scaling the state by 1 ± 1e-13
+    (and with it the rest of the run) on the tracker's last bits: scaling the state by 1 ± 1e-13
     flipped it."""
     results = set()
     for k in range(-5, 6):
