@@ -43,7 +43,6 @@ def _describe(m) -> str:
     )
 
 
-@pytest.mark.slow
 # A known failure, measured (docs/results.md, "fig08_overtake_near on a knife edge"): own ship trails B at a
 # relative speed of ~0.03 m/s, where TCPA is ill-conditioned, and the closed loop amplifies 1e-12 differences
 # until the leg it leaves by flips; with the closed-form tracker it passes B's port side (CPA 4.52 m, no
@@ -56,6 +55,7 @@ KNOWN_FAILURES = {
 
 @pytest.mark.parametrize("name", [pytest.param(n, marks=pytest.mark.xfail(reason=KNOWN_FAILURES[n], strict=True))
                                   if n in KNOWN_FAILURES else n for n in SCENARIOS])
+@pytest.mark.slow
 def test_paper_scenario_behaviour(name):
     sc = load_scenario(name)
     log = run_lockstep(sc, "tvo", duration_s=TEST_DURATION_S.get(name))
