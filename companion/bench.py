@@ -1,4 +1,4 @@
-"""Benchmarks (`companion bench`): timings are reported, never asserted in tests (DESIGN §9).
+"""Benchmarks (`companion bench`): timings are reported, never asserted in tests (docs/design.md §9).
 
 What is timed is what runs:
 

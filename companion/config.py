@@ -99,18 +99,18 @@ class TVOConfig:
 
 @dataclass(frozen=True, kw_only=True)
 class ColregsConfig:
-    """DESIGN §5."""
+    """docs/design.md §5."""
 
     head_on_deg: float = _p("deg", 0.0, 90.0)  # theta_h
     abaft_beam_deg: float = _p("deg", 90.0, 180.0)  # 112.5 deg
     mu_on: float = _p("-", 0.0, 1.0)  # encounter opens at mu_comp >= mu_on with 0 < TCPA <= open_tcpa_s
-    # opening horizon: an encounter opens only once TCPA <= this (inf = DESIGN §5 as written). With
+    # opening horizon: an encounter opens only once TCPA <= this (inf = docs/design.md §5 as written). With
     # w_DCPA >= mu_on a small DCPA alone reaches mu_on at any range, so without a horizon an encounter
     # opens (and freezes its class) thousands of seconds before the meeting; the TOMLs use kappa.
     open_tcpa_s: float = _p("s", 0.0, lo_open=True, default=math.inf)
     t_act_s: float = _p("s", 0.0)  # stand-on may act once the time left to act <= t_act (Rule 17(b))
     # what "time left" is (core/colregs.time_left_to_act): "close_quarters" = the earlier of TCPA and the time
-    # at which standing on brings the target within d1 (ours); "tcpa" = TCPA alone (DESIGN §5 as written)
+    # at which standing on brings the target within d1 (ours); "tcpa" = TCPA alone (docs/design.md §5 as written)
     t_act_measure: str = field(default="close_quarters", metadata={"choices": ("close_quarters", "tcpa")})
     # stand-on (ours, core/pipeline.py): while time left > t_act own ship stands on (the target's obstacle does not
     # move v_d) unless keeping v_d would bring it within d1 of the target in <= this time (then act: a breach)

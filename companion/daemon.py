@@ -17,7 +17,7 @@ starts a whole period late is an overrun (the schedule then restarts from now); 
 arriving more than two nominal periods after the previous one is a late input. Both are counted and
 shown in the status line and the log.
 
-Neutral per output mode (DESIGN §8): failsafe stop -> rc_override 1500 µs on both paddles,
+Neutral per output mode (docs/design.md §8): failsafe stop -> rc_override 1500 µs on both paddles,
 guided_velocity zero velocity (plus the configured action, HOLD), attitude_target zero thrust and yaw
 rate. Orderly exit -> rc_override release (0), guided_velocity zero velocity then HOLD, attitude_target
 zero. A failure (exception) exits through the failsafe stop.
@@ -382,7 +382,7 @@ class Daemon:
                 self.stats.stall_ticks += 1
 
     def shutdown(self, failure: bool = False) -> None:
-        """Neutral per mode (DESIGN §8): orderly exit releases / stops; a failure stops (1500 µs / zero / HOLD)."""
+        """Neutral per mode (docs/design.md §8): orderly exit releases / stops; a failure stops (1500 µs / zero / HOLD)."""
         o, link = self.output, self.link
         try:
             if o is not None and link is not None and link.conn is not None:

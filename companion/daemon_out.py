@@ -1,6 +1,6 @@
 """The daemon's outputs to the autopilot around the setpoint stream (`companion.links.mavlink_out` sends it):
 the setpoint of one tick per output mode, the failsafe machine's actions (mode requests, hand back to AUTO,
-releasing the RC overrides) and the neutral on exit (DESIGN §8).
+releasing the RC overrides) and the neutral on exit (docs/design.md §8).
 
 The loop never blocks on these: mode requests go out without waiting for the ack (the heartbeat confirms
 them), and a send error is logged, never raised (the exit neutral's errors are the caller's to log).

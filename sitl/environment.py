@@ -1,6 +1,6 @@
 """Environmental disturbances for the SITL plant: current, wind and wave drift, seeded.
 
-Conventions (DESIGN §3): NED, x north, y east, heading from north clockwise; SI inside, degrees only in
+Conventions (docs/design.md §3): NED, x north, y east, heading from north clockwise; SI inside, degrees only in
 the config (``*_deg``). Directions follow marine usage and are stated per field:
 
 - the current *sets towards* ``current_dir_deg`` (a current of 90° flows to the east);

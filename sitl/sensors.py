@@ -1,6 +1,6 @@
 """Own-ship sensor model: true state -> the OwnState the core would see from an autopilot.
 
-Two messages, as an ArduPilot boat streams them (DESIGN §4, §8):
+Two messages, as an ArduPilot boat streams them (docs/design.md §4, §8):
 
 - GNSS (GLOBAL_POSITION_INT): position north/east and velocity over ground, typically 5-10 Hz;
 - attitude (ATTITUDE): heading and yaw rate, typically 10-50 Hz.

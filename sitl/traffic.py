@@ -1,6 +1,6 @@
 """Other vessels for the SITL: scripted behaviours, rule breakers, active vessels, AIS-like reports.
 
-Conventions (DESIGN §3): NED, x north, y east; heading from north clockwise, radians inside (degrees only in
+Conventions (docs/design.md §3): NED, x north, y east; heading from north clockwise, radians inside (degrees only in
 the spec fields ``*_deg``); time in integer µs at the boundaries, seconds inside a step.
 
 Behaviours share one interface: ``step(t_s, dt, world)`` advancing ``p (2,)``, ``v (2,)`` (over ground),

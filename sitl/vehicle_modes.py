@@ -5,7 +5,7 @@ overrides, GUIDED targets, the mission) and turns it into two normalised thruste
 step. `sitl/vehicle.py` decodes MAVLink into calls on it and encodes its state back. Time is the
 simulation time in seconds, passed in (never read from a clock).
 
-Rules copied from ArduPilot Rover (4.5-4.7) as seen in its SITL (DESIGN §8):
+Rules copied from ArduPilot Rover (4.5-4.7) as seen in its SITL (docs/design.md §8):
 - RC_CHANNELS_OVERRIDE only from MAV_GCS_SYSID; ch1-8: UINT16_MAX = ignore, 0 = release;
   ch9-18: 0 or UINT16_MAX = ignore, UINT16_MAX-1 = release. Overrides expire RC_OVERRIDE_TIME s
   after the last one (-1: never; 0: overrides disabled).

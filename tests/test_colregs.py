@@ -1,4 +1,4 @@
-"""COLREGS classification, encounter book, hard filter and analysis verdicts (DESIGN §5), worked by hand."""
+"""COLREGS classification, encounter book, hard filter and analysis verdicts (docs/design.md §5), worked by hand."""
 
 from __future__ import annotations
 
@@ -89,7 +89,7 @@ def test_overtaking_overtaken_boundary():
     assert cr.classify([-ab], [D(30)], [15], CFG)[0] == E.CROSSING_STAND_ON
     assert cr.classify([-ab - 1e-9], [D(30)], [15], CFG)[0] == E.OVERTAKEN
     assert cls(180, 0) == E.OVERTAKEN
-    # both abaft the beam (opening stern to stern): overtaking is tested first (DESIGN order)
+    # both abaft the beam (opening stern to stern): overtaking is tested first (docs/design.md §5 order)
     assert cls(150, 150) == E.OVERTAKING
 
 

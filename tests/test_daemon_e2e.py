@@ -262,7 +262,7 @@ def test_attitude_target_head_on_then_orderly_exit(tmp_path):
         assert "exit: attitude_target neutral sent" in out
         exit_line = next(line for line in out.splitlines() if "companion: exit" in line)
         print(exit_line)
-        # the loop's own numbers are reported, not asserted as limits (DESIGN §9)
+        # the loop's own numbers are reported, not asserted as limits (docs/design.md §9)
         assert "overruns" in exit_line and "latency mean" in exit_line
     finally:
         daemon.stop()

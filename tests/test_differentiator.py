@@ -1,4 +1,4 @@
-"""Eqs 23-25: the third-order differentiator, per equation and on signals (DESIGN §4 numbers)."""
+"""Eqs 23-25: the third-order differentiator, per equation and on signals (docs/design.md §4 numbers)."""
 
 import math
 
@@ -52,7 +52,7 @@ def test_correction_terms_powers_by_hand():
 
 
 def test_design_numbers_explicit_update_needs_small_dt():
-    # DESIGN §4: unit sine, acceleration error ~55 at 0.05 s, 0.4 at 0.02 s, 0.02 at 0.01 s (no sub-steps)
+    # docs/design.md §4: unit sine, acceleration error ~55 at 0.05 s, 0.4 at 0.02 s, 0.02 at 0.01 s (no sub-steps)
     e05 = run_sine(0.05, max_substep=1.0)[2]
     e02 = run_sine(0.02, max_substep=1.0)[2]
     e01 = run_sine(0.01, max_substep=1.0)[2]
@@ -96,7 +96,7 @@ def test_converges_on_a_step_in_finite_time():
 
 
 def test_held_samples_work_with_bounded_error():
-    # 10 Hz sine held at a 100 Hz loop: DESIGN §4 quotes acceleration error 13 (1.9 at 50 Hz)
+    # 10 Hz sine held at a 100 Hz loop: docs/design.md §4 quotes acceleration error 13 (1.9 at 50 Hz)
     e10 = run_sine(0.01, hold_every=10)
     e50 = run_sine(0.01, hold_every=2)
     assert e10[0] < 0.12 and e10[1] < 2.5 and 5.0 < e10[2] < 20.0

@@ -211,7 +211,7 @@ def standon_log(deviate: bool):
 
 
 def test_stand_on_that_deviates_is_violation():
-    # the synthetic boat swerves long before TCPA = open_tcpa_s: judge it with DESIGN §5's unbounded opening
+    # the synthetic boat swerves long before TCPA = open_tcpa_s: judge it with docs/design.md §5's unbounded opening
     m = evaluate(standon_log(True), PAPER, tcpa_horizon_s=math.inf)
     (e,) = m.encounters
     assert e.type == "crossing-stand-on" and e.rule == "Rule 17"
@@ -277,7 +277,7 @@ def test_target_met_twice_on_loops_gives_two_encounters():
     assert [e.type for e in m.encounters] == ["crossing-stand-on"] * 2
     k = evaluate(log, PAPER, tcpa_horizon_s=PAPER.tvo.kappa_s)
     assert [e.type for e in k.encounters] == ["crossing-give-way"] * 2
-    # DESIGN §5 as written (no horizon): w_DCPA (0.7) >= mu_on (0.3), so a small DCPA opens the encounter at
+    # docs/design.md §5 as written (no horizon): w_DCPA (0.7) >= mu_on (0.3), so a small DCPA opens the encounter at
     # any range -- here ~66 m across the circle -- and the class is frozen there (stand-on)
     h = evaluate(log, PAPER, tcpa_horizon_s=math.inf)
     assert len(h.encounters) == 2
@@ -286,7 +286,7 @@ def test_target_met_twice_on_loops_gives_two_encounters():
 
 
 def test_segmentation_agrees_with_core_encounter_book():
-    # The same open/close rule as the avoidance's EncounterBook (one definition, DESIGN §5).
+    # The same open/close rule as the avoidance's EncounterBook (one definition, docs/design.md §5).
     from companion.analysis.metrics import _risk_arrays
     from companion.core import colregs
 

@@ -4,6 +4,7 @@ importlib.resources, so `companion sim --list` and a short run work from an empt
 from __future__ import annotations
 
 import os
+import shutil
 import subprocess
 import sys
 import venv
@@ -21,8 +22,10 @@ def _run(cmd, cwd, timeout=600, env=None) -> subprocess.CompletedProcess:
 
 def test_wheel_installs_and_runs_from_an_empty_directory(tmp_path):
     wheels = tmp_path / "wheels"
-    b = _run([sys.executable, "-m", "pip", "wheel", "--no-deps", "-q", "-w", str(wheels),
-              str(ROOT)], cwd=tmp_path)
+    src = tmp_path / "src"  # build from a copy: pip's in-tree build would leave build/ in the checkout
+    shutil.copytree(ROOT, src, symlinks=True, ignore=shutil.ignore_patterns(
+        ".git", "logs", "build", "out", "*.egg-info", "__pycache__", ".ruff_cache", ".hypothesis"))
+    b = _run([sys.executable, "-m", "pip", "wheel", "--no-deps", "-q", "-w", str(wheels), str(src)], cwd=tmp_path)
     assert b.returncode == 0, b.stdout + b.stderr
     (whl,) = wheels.glob("usv_companion-*.whl")
     env_dir = tmp_path / "venv"

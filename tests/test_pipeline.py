@@ -158,7 +158,7 @@ def test_time_left_to_act_is_the_earlier_of_tcpa_and_close_quarters():
 
 
 def test_stand_on_keeps_v_d_until_t_act_then_acts():
-    """Rule 17: a crossing stand-on target whose obstacle holds v_d is stood on while time left > t_act (DESIGN §5)."""
+    """Rule 17: a crossing stand-on target whose obstacle holds v_d is stood on while time left > t_act (docs/design.md §5)."""
     # a danger horizon shorter than the time to contact, so only the t_act rule is exercised here; t_act 15 s so
     # that the plain VO's obstacle (truncated by a chord, R with the margin) already holds v_d while tvo stands on
     method = dataclasses.replace(METHOD, colregs=dataclasses.replace(METHOD.colregs, standon_danger_s=10.0,
@@ -218,7 +218,7 @@ def _sector(deg):
 def test_stopped_with_the_route_astern_pivots_instead_of_holding_the_heading():
     """±90° sector, v_d dead astern: Eq 15 inside the sector is a crawl; the heading must still come round.
 
-    Holding the heading there (DESIGN §4 as written) never turns the sector, so own ship stays put."""
+    Holding the heading there (docs/design.md §4 as written) never turns the sector, so own ship stays put."""
     pipe = Pipeline(_sector(90.0), BOAT, _route())
     tick = pipe.step(_own(0, psi=-math.pi / 2, speed=0.0), TargetSet.empty())
     assert tick.u_c < METHOD.tvo.min_heading_speed_mps  # the sector allows only a crawl

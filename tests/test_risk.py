@@ -79,7 +79,7 @@ def test_weights_of_eq8_have_an_effect():
 
 def test_opening_target_dcpa_is_range():
     # P_AB = (10, 0), v_A|B = (−1, 0): χ = wrap(0 − π) = π (not −π); TCPA = 10 cos π = −10 ≤ 0
-    # DESIGN §4: DCPA := |P_AB| = 10 (Eq 2 would give 10 sin π = 0, i.e. μ_DCPA = 1 for a target moving away)
+    # docs/design.md §4: DCPA := |P_AB| = 10 (Eq 2 would give 10 sin π = 0, i.e. μ_DCPA = 1 for a target moving away)
     # Eq 4 with DCPA = 10: p = ½ − ½ sin(π/12 · (10 − 10)) = 0.5; Eq 5: TCPA ≤ 0 -> 0; μ = 0.35
     r = one((10.0, 0.0), (-1.0, 0.0))
     assert r["chi"] == pytest.approx(math.pi)
@@ -127,7 +127,7 @@ def test_mu_tcpa_branches():
 
 
 def test_mu_tcpa_positive_only_within_d2():
-    # DESIGN §4: μ_TCPA > 0 only while closing and |P| < d2 (TCPA < t2 ⟺ |P| < d2)
+    # docs/design.md §4: μ_TCPA > 0 only while closing and |P| < d2 (TCPA < t2 ⟺ |P| < d2)
     rng = np.random.default_rng(1)
     p = rng.uniform(-40, 40, (500, 2))
     v = rng.uniform(-2, 2, (500, 2))

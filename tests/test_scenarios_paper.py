@@ -4,7 +4,7 @@ Parametrised over the scenario files: every ``config/scenarios/*.toml`` with an 
 lockstep with its own seed and judged by ``companion.analysis.metrics.evaluate`` (the same analysis the CLI
 prints), and its expectations are asserted: collisions, goal, violations, encounters, and per target the
 side passed at CPA, astern/ahead, the encounter class that opened and the separation. A new file with an
-``[expect]`` block is tested automatically. Behaviour is asserted, not pixels (DESIGN §9).
+``[expect]`` block is tested automatically. Behaviour is asserted, not pixels (docs/design.md §9).
 """
 
 from __future__ import annotations
@@ -24,7 +24,7 @@ def _has_expectations(name: str) -> bool:
 
 
 SCENARIOS = [n for n in list_scenarios() if _has_expectations(n)]
-# shorter runs where the scenario's point is reached earlier (test time, DESIGN §9); the full runs are the tools'
+# shorter runs where the scenario's point is reached earlier (test time, docs/design.md §9); the full runs are the tools'
 TEST_DURATION_S = {
     "fig12_star": 360.0,  # first USV lap: 6 encounters incl. the hard D crossing at ~310-340 s; 600 s in tools/table2.py
 }

@@ -130,7 +130,7 @@ def test_shaper_limits_surge_rate_and_range():
 
 
 def test_shaped_step_keeps_psi_c_ddot_small_where_raw_step_does_not():
-    # DESIGN §4: a raw 90 deg step through the Table 1 differentiator peaks at ~140 rad/s^2
+    # docs/design.md §4: a raw 90 deg step through the Table 1 differentiator peaks at ~140 rad/s^2
     dc = load_method("paper").differentiator
     raw = Differentiator([dc.eps_psi_c], dc, angle_mask=[True])
     shp = Differentiator([dc.eps_psi_c], dc, angle_mask=[True])

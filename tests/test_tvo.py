@@ -37,7 +37,7 @@ def test_eq12_eq13_magnitude_expansion():
     assert magnitude_expansion(0.5, 1.0, t) == pytest.approx(0.5 * (1 - math.exp(-2)))
     lo, hi = velocity_range(np.array([0.5, 0.5]), np.array([1.0, 0.0]), t)
     np.testing.assert_allclose(lo, [0.35, 0.35])
-    np.testing.assert_allclose(hi, [0.782332, 0.35], atol=1e-6)  # μ = 0: V_B = {k1 v_o} (DESIGN §4)
+    np.testing.assert_allclose(hi, [0.782332, 0.35], atol=1e-6)  # μ = 0: V_B = {k1 v_o} (docs/design.md §4)
     # default widens to contain |v_o|: μ = 0 -> [0.35, 0.5]
     lo, hi = velocity_range(np.array([0.5]), np.array([0.0]), DEFAULT.tvo)
     np.testing.assert_allclose([lo[0], hi[0]], [0.35, 0.5])
@@ -250,7 +250,7 @@ def test_head_on_turns_to_starboard_paper():
 def test_fast_ship_head_on_default_is_free_and_starboard():
     # 3 m/s USV (r 1.5 m) vs a 10 m/s ship (r_o 10 m) head-on 500 m ahead: R = 1.5 + 10 + 5 = 16.5,
     # relative speed 12 m/s -> contact in (500 − 16.5)/12 = 40 s < κ = 60 s. Relative velocities reach
-    # 3 + 17 = 20 m/s, so the far cap must lie beyond that (DESIGN §4) or this obstacle vanishes.
+    # 3 + 17 = 20 m/s, so the far cap must lie beyond that (docs/design.md §4) or this obstacle vanishes.
     res = run(DEFAULT, [2.0, 0.0], [[500.0, 0.0]], [[-10.0, 0.0]], 10.0, 3.0, r_own=1.5)
     sel = res.selection
     assert not sel.boxed_in and sel.active[0]
@@ -340,7 +340,7 @@ def test_overlap_answer_opens_the_range():
 
 
 def test_bench_main_prints_json(capsys):
-    """companion/bench.py times Pipeline.decide and the bare selection (timings are never asserted: DESIGN §9)."""
+    """companion/bench.py times Pipeline.decide and the bare selection (timings are never asserted: docs/design.md §9)."""
     import json
 
     from companion import bench

@@ -1,4 +1,4 @@
-"""Property tests of the avoidance geometry with an INDEPENDENT oracle (DESIGN §9).
+"""Property tests of the avoidance geometry with an INDEPENDENT oracle (docs/design.md §9).
 
 The oracle never looks at the polygons: for target velocities v' sampled from the annular sector V_B
 (Eqs 13-14: magnitude in [lo, hi], course in [φ_o, φ_o + Δφ]) it computes in closed form the closest

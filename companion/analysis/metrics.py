@@ -1,4 +1,4 @@
-"""Run metrics: encounters, CPA, collisions, COLREGS verdicts, path and chattering (DESIGN §5, §9).
+"""Run metrics: encounters, CPA, collisions, COLREGS verdicts, path and chattering (docs/design.md §5, §9).
 
 ``evaluate(log, method)`` reads only a :class:`~companion.analysis.runlog.RunLog`, so a lockstep
 simulation, a SITL run and a replayed sea trial are judged the same way, and every avoidance method
@@ -10,7 +10,7 @@ How things are measured (the choices the paper leaves open):
   configuration (``mu_source="recompute"``, the default), so that baselines that log nothing, or log
   their own notion of risk, are judged identically. ``mu_source="log"`` uses the logged ``mu_comp``
   column instead (what the boat itself saw); TCPA and range still come from the trajectories.
-- *Encounters* follow DESIGN §5: one opens at the first sample where μ_comp ≥ μ_on with
+- *Encounters* follow docs/design.md §5: one opens at the first sample where μ_comp ≥ μ_on with
   0 < TCPA ≤ ``colregs.open_tcpa_s`` ("first risk", ``core.colregs.opens``: the horizon is ours, see there) and keeps the class it was given then (``core.colregs.classify`` on the logged
   states at that sample) until it closes (TCPA ≤ 0 and range > d2, or the target's state is unknown
   (NaN), EncounterBook's 'lost'; a test checks the split agrees with ``core.colregs.EncounterBook``,
@@ -29,7 +29,7 @@ How things are measured (the choices the paper leaves open):
   there is positive). ``False`` (astern) when own crossed that line behind the target (the same test on
   the reversed heading), ``None`` when own never crossed it during the encounter.
 - *Verdicts*: ``core.colregs.judge_encounter`` on the encounter window (one definition of the rules
-  for avoidance and analysis, DESIGN §5), with own ship's logged heading, measured surge ``u`` and
+  for avoidance and analysis, docs/design.md §5), with own ship's logged heading, measured surge ``u`` and
   guidance (ψ_d, u_d), and the recomputed TCPA. Head-on: starboard-to-starboard or a turn to port of
   ψ_d beyond ``port_turn_tol``; give-way: crossed ahead of the target's bow; overtaking: none; stand-on:
   course/speed off its guidance beyond the stand-on tolerances while the time left to act
@@ -301,7 +301,7 @@ def _classify_at(log: RunLog, j: int, i: int, method: MethodConfig) -> int:
 def _segments(
     risk_on: np.ndarray, close: np.ndarray, contact: np.ndarray
 ) -> list[tuple[int, int | None, str]]:
-    """Open/close sample indices per DESIGN §5; ``None`` close = still open at the end."""
+    """Open/close sample indices per docs/design.md §5; ``None`` close = still open at the end."""
     out: list[tuple[int, int | None, str]] = []
     i_open: int | None = None
     why = ""
@@ -331,7 +331,7 @@ def evaluate(
     """All metrics of one run (see the module docstring for how each is measured).
 
     ``tcpa_horizon_s``: overrides the opening horizon ``colregs.open_tcpa_s`` (first risk needs
-    0 < TCPA ≤ it; ``math.inf`` = DESIGN §5 as written). By default the method configuration's value is
+    0 < TCPA ≤ it; ``math.inf`` = docs/design.md §5 as written). By default the method configuration's value is
     used, the same one the avoidance's EncounterBook uses (``core.colregs.opens``).
     """
     t = np.asarray(log.t, dtype=float)

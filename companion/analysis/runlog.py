@@ -23,7 +23,7 @@ class VesselTrack:
     psi: np.ndarray  # (T,) heading, rad
     nav_status: int = 15
     # Own guidance of this vessel (psi_d, u_d) where known: lets a stand-on vessel be judged against
-    # its own route (DESIGN §5). NaN where unknown.
+    # its own route (docs/design.md §5). NaN where unknown.
     psi_d: np.ndarray | None = None
     u_d: np.ndarray | None = None
     active: bool = False  # runs the same avoidance pipeline

@@ -1,6 +1,6 @@
-"""COLREGS: one definition of encounters and rule checks, for avoidance and for analysis (DESIGN §5).
+"""COLREGS: one definition of encounters and rule checks, for avoidance and for analysis (docs/design.md §5).
 
-Conventions (DESIGN §3): NED, headings from north clockwise, radians in (-π, π]; a bearing is
+Conventions (docs/design.md §3): NED, headings from north clockwise, radians in (-π, π]; a bearing is
 positive to starboard. β is the target's bearing from own bow, β′ own ship's bearing from the target's
 bow. Arrays run over N targets (or over T samples of a recorded run for the analysis helpers).
 
@@ -38,7 +38,7 @@ def _wrap(a):
 
 
 class Encounter(IntEnum):
-    """Encounter class of a target as seen from own ship (DESIGN §5)."""
+    """Encounter class of a target as seen from own ship (docs/design.md §5)."""
 
     NONE = 0
     HEAD_ON = 1
@@ -116,7 +116,7 @@ def relative_bearings(own_p, own_psi: float, tgt_p, tgt_psi, tgt_v=None) -> tupl
 
 
 def classify(beta, beta_prime, nav_status, cfg: ColregsConfig) -> np.ndarray:
-    """Encounter class per target, (N,) int, in DESIGN §5's order (module docstring)."""
+    """Encounter class per target, (N,) int, in docs/design.md §5's order (module docstring)."""
     beta = np.asarray(beta, dtype=float).reshape(-1)
     bp = np.asarray(beta_prime, dtype=float).reshape(-1)
     nav = np.broadcast_to(np.asarray(nav_status, dtype=np.int64), beta.shape)
@@ -167,7 +167,7 @@ class EncounterRecord:
 def opens(mu_comp, tcpa, cfg: ColregsConfig) -> np.ndarray:
     """First risk, the one opening rule for avoidance (EncounterBook) and analysis (metrics.evaluate).
 
-    μ_comp ≥ μ_on with 0 < TCPA ≤ ``cfg.open_tcpa_s`` (broadcasts; NaN gives False). DESIGN §5 says only
+    μ_comp ≥ μ_on with 0 < TCPA ≤ ``cfg.open_tcpa_s`` (broadcasts; NaN gives False). docs/design.md §5 says only
     "μ_comp ≥ μ_on with TCPA > 0"; the horizon is ours. Worked through Eqs 5-7, μ_TCPA > 0 only within d2,
     so farther out μ_comp = w_DCPA·μ_DCPA, and with w_DCPA (0.7) ≥ μ_on (0.3) a small DCPA alone opens an
     encounter at any range (TCPA of thousands of seconds on two circles) and freezes its class at a
@@ -187,7 +187,7 @@ def time_left_to_act(p_rel, v_stand, v_o, d_close, cfg: ColregsConfig) -> np.nda
 
     ``p_rel`` = P_target − P_own, ``v_stand`` own velocity if it stands on (its guidance v_d), ``v_o`` the
     target's velocity, ``d_close`` close quarters (d1 = r_R + r_o + d1_extra). With
-    ``cfg.t_act_measure = "tcpa"`` this is TCPA (DESIGN §5 as written). With ``"close_quarters"`` (ours) it is
+    ``cfg.t_act_measure = "tcpa"`` this is TCPA (docs/design.md §5 as written). With ``"close_quarters"`` (ours) it is
     the earlier of TCPA and the first time the relative motion comes within ``d_close`` (0 when already within
     it and closing): with a slow relative speed a target on a collision course is at d1 long before its TCPA
     (0.4 m/s closing, d1 = 7.5 m: 19 s before), so "stand on while TCPA > t_act" would demand standing on into
@@ -224,7 +224,7 @@ def may_act(time_left, cfg: ColregsConfig) -> np.ndarray:
 
 
 def closes(tcpa, rng, d2) -> np.ndarray:
-    """An open encounter closes when TCPA ≤ 0 and range > d2 (DESIGN §5); NaN gives False."""
+    """An open encounter closes when TCPA ≤ 0 and range > d2 (docs/design.md §5); NaN gives False."""
     with np.errstate(invalid="ignore"):
         return (np.asarray(tcpa, dtype=float) <= 0.0) & (np.asarray(rng, dtype=float) > np.asarray(d2, dtype=float))
 
@@ -462,7 +462,7 @@ def judge_encounter(
     own_u=None,
     time_left=None,
 ) -> Verdict:
-    """DESIGN §5 violation verdict for one encounter over its recorded window (T samples, open → close).
+    """docs/design.md §5 violation verdict for one encounter over its recorded window (T samples, open → close).
 
     Arrays on one time base: own_p (T,2), own_psi (T,), own_v (T,2) over ground, psi_d (T,), u_d (T,)
     own guidance (before avoidance), tgt_p (T,2), tgt_v (T,2), tgt_psi (T,) (NaN -> course over ground).

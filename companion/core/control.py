@@ -7,7 +7,7 @@
   (giving ψ̇_c, ψ̈_c, u̇_c), the measurements, and the measured rates;
 - the SPAE laws and estimates, and the allocation (d̂ frozen on the axis that saturated).
 
-Measurements (DESIGN §4): direct ones are preferred where they exist —
+Measurements (docs/design.md §4): direct ones are preferred where they exist —
 u = [cos ψ, sin ψ]·[vn, ve]; r = OwnState.r when not NaN (else the ψ channel's x2);
 u̇ = [cos ψ, sin ψ]·[ẍ, ÿ] + r(−sin ψ·vn + cos ψ·ve). With ``DifferentiatorConfig.accel_from_rates``
 (default) ẍ, ÿ are the x2 of the vn, ve channels and ψ̈ the x2 of the r channel — one differentiation

@@ -9,7 +9,7 @@ continuous unwrapped copy of the measurement (each new sample is moved onto it b
 x1 lives on that unwrapped line, so x1 is returned *unwrapped*; wrap it yourself if you need (-π, π].
 
 Held samples (a slow sensor sampled by a faster loop) are simply the same y_m fed again; the
-differentiator then sees a staircase, which it follows (DESIGN §4 explains the cost in acceleration
+differentiator then sees a staircase, which it follows (docs/design.md §4 explains the cost in acceleration
 noise and why direct measurements are preferred where they exist).
 """
 

@@ -1,6 +1,6 @@
 """Plane geometry of the local NED frame: angles, rotations, bearings and geodesy.
 
-Conventions (DESIGN §3): x north, y east; heading ψ from north, clockwise (towards east) positive,
+Conventions (docs/design.md §3): x north, y east; heading ψ from north, clockwise (towards east) positive,
 radians, wrapped to (-π, π]. ``atan2(east, north)`` is a bearing. Pure functions, array-safe.
 """
 

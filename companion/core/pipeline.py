@@ -119,7 +119,7 @@ class Pipeline:
         self.last_guidance = g
         v_d = np.asarray(g.v_d, dtype=float)
 
-        # Eqs 1-8: risk of every target, then the COLREGS encounter each one is in (DESIGN §5).
+        # Eqs 1-8: risk of every target, then the COLREGS encounter each one is in (docs/design.md §5).
         p_rel = targets.p - own_p
         d1, d2 = d1_d2(r_own, targets.radius, cfg.risk)
         risk = assess(p_rel, own_v - targets.v, d1, d2, cfg.risk)
@@ -151,7 +151,7 @@ class Pipeline:
             sel = self._keep_exits(sel, v_d, obstacles, reachable, used_filter, targets, risk.tcpa)
         v_r = np.asarray(sel.v_r, dtype=float)
 
-        # Eq 22: v_R is over ground; u and psi are through the water (DESIGN §4).
+        # Eq 22: v_R is over ground; u and psi are through the water (docs/design.md §4).
         v_w = v_r - self.current_estimate
         u_c = float(np.hypot(v_w[0], v_w[1]))
         # Below a small speed the direction of v_w means nothing: hold the heading, or pivot (see _pivot).
@@ -181,7 +181,7 @@ class Pipeline:
         return Decision(v_r=v_r, u_c=u_c, psi_c=psi_c, diagnostics=diag)
 
     def _stand_on(self, v_d, p_rel, targets: TargetSet, d1, t_us: int) -> np.ndarray:
-        """(N,) bool: targets own ship stands on for this tick (Rule 17(a)(i), DESIGN §5; the paper's "flexibly").
+        """(N,) bool: targets own ship stands on for this tick (Rule 17(a)(i), docs/design.md §5; the paper's "flexibly").
 
         A target in an open stand-on encounter (crossing stand-on, overtaken) is stood on until own ship may
         act, time left ≤ t_act (``colregs.time_left_to_act`` and ``may_act``, the test the analysis judges by).

@@ -2,7 +2,7 @@
 
 The equations are compiled in ``kernels`` (``risk_rows``, ``mu_dcpa``, ``t_within``, ``mu_tcpa``); this module is
 their driver. ``p_rel = P_B − P_A`` (target minus own position) and ``v_rel = v_A|B = v_R − v_o`` (own minus target
-velocity, both over ground), rows per target. DESIGN §4 departures, all documented in the functions:
+velocity, both over ground), rows per target. docs/design.md §4 departures, all documented in the functions:
 
 - χ is wrapped to (−π, π] (the raw difference of two atan2 values is not);
 - |v_A|B| is floored at ``cfg.v_rel_floor_mps`` in Eqs 3, 6, 7 (the paper's remark after Eq 3);

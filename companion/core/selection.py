@@ -2,7 +2,7 @@
 
 The free set is the reachable set (speeds [0, u_max], courses within ±sector of the heading) minus the
 union of the open obstacle polygons. Its point nearest to v_d is v_d itself, the foot of v_d on a
-boundary piece, or a vertex of the arrangement, so the exact candidates are (DESIGN §4):
+boundary piece, or a vertex of the arrangement, so the exact candidates are (docs/design.md §4):
 
 - v_d;
 - v_d projected onto every obstacle edge (clamped to the segment, pushed ``EPS`` outside);

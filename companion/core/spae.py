@@ -10,7 +10,7 @@ for (``SPAEConfig.k_dt_s``) and scaled by Δt/k_dt (capped at 1, the top of the 
 control period differs.
 
 ``RefShaper`` rate- and acceleration-limits ψ_c and rate-limits u_c to the boat profile before they are
-differentiated (DESIGN §4: a raw 90° step through the Table 1 differentiator gives ψ̈_c ≈ 140 rad/s²).
+differentiated (docs/design.md §4: a raw 90° step through the Table 1 differentiator gives ψ̈_c ≈ 140 rad/s²).
 """
 
 from __future__ import annotations

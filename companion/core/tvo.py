@@ -7,7 +7,7 @@ driver and the per-equation API over it.
 TVO (Eqs 9-11), in relative-velocity space v_A|B: the cone with apex at the origin tangent to the disc
 H(p_rel, R) (R = r_R + r_o + margin, passed in as ``radius_sum``), truncated at κ by the CHORD between
 the tangent points of the scaled disc H(p_rel/κ, R/κ) (Fig 3a), and closed by a far cap of radius
-≥ U_max + |V_B|max (DESIGN §4: a 10 m/s ship meets a 3 m/s USV at 13-19 m/s relative). The chord
+≥ U_max + |V_B|max (docs/design.md §4: a 10 m/s ship meets a 3 m/s USV at 13-19 m/s relative). The chord
 leaves out the cap between chord and arc: a velocity there touches the disc no earlier than
 κ·D/(D + R) (≥ κ/2) and at t = κ penetrates it by at most κ·sagitta = R(1 − R/D).
 

@@ -3,7 +3,7 @@ the local frame, hull geometry, report making, rejection counting and the per-MM
 
 Nothing here reads a clock: every call takes the receive time ``t_rx_us`` the caller stamped.
 
-Conventions (DESIGN §3, §8):
+Conventions (docs/design.md §3, §8):
 
 - Position: the local NED frame of ``pymap3d.geodetic2ned(lat, lon, h0, *origin)``, computed by `LocalFrame`
   with the origin's ECEF position cached (the same formulas as pymap3d 3.x, WGS84; agrees with pymap3d to

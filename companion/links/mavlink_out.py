@@ -1,4 +1,4 @@
-"""Setpoints out over MAVLink: the three output modes with ArduPilot Rover's semantics (DESIGN §8).
+"""Setpoints out over MAVLink: the three output modes with ArduPilot Rover's semantics (docs/design.md §8).
 
 - ``rc_override``: RC_CHANNELS_OVERRIDE in MANUAL, PILOT_STEER_TYPE=1 (two paddles): ch1 = left thruster,
   ch3 = right, PWM = trim + cmd·(max − trim) (cmd ≥ 0) or trim + cmd·(trim − min). Rover accepts it only
