@@ -51,8 +51,11 @@ class DaemonRecording:
     """Taps one `companion.daemon.Daemon`: call ``attach_link`` when its link is made, ``attach_ais`` when its
     AIS link is open, ``started`` after start-up; it is itself the daemon tap for ticks and decisions."""
 
+    MAX_NMEA_PER_POLL = 50  # lines recorded per control tick (5,000/s at 100 Hz); beyond it counted, not recorded
+
     def __init__(self, recorder: Recorder, daemon):
         self.rec = recorder
+        self.max_nmea_per_poll = self.MAX_NMEA_PER_POLL
         self.daemon = daemon
         from companion.daemon_status import STATE_CODES  # noqa: PLC0415
 
@@ -77,8 +80,7 @@ class DaemonRecording:
 
         def recorded_poll(t_rx_us: int, *args, **kw):
             lines = poll(t_rx_us, *args, **kw)
-            for ln in lines:
-                self.rec.nmea(t_rx_us, ln)
+            self.rec.nmea_lines(t_rx_us, lines, self.max_nmea_per_poll)
             return lines
 
         source.poll = recorded_poll

@@ -53,6 +53,7 @@ PAYLOAD_HEADER = 0xA150  # 41296: the run's header JSON (local-use TUNNEL payloa
 PAYLOAD_NMEA = 0xA151  # one NMEA sentence as received
 PAYLOAD_NMEA_CONT = 0xA152  # continuation of a sentence longer than 128 bytes
 PAYLOAD_START = 0xA153  # what the run started with (route, origin, autopilot ids), JSON like the header
+PAYLOAD_NMEA_DROPPED = 0xA156  # lines of this tick not recorded (bounded recording work): count as ASCII
 PAYLOAD_OWN = 0xA154  # a simulated run's own state, exact (`OWN_STRUCT`)
 PAYLOAD_REPORT = 0xA155  # a simulated run's target report, exact (`REPORT_STRUCT`)
 OWN_STRUCT = struct.Struct("<qddddddqq")  # t_us, x, y, vn, ve, psi, r, pos_t_us, att_t_us (-1: None)
@@ -106,6 +107,7 @@ class RecorderCounts:
     messages_in: int = 0
     messages_out: int = 0
     nmea: int = 0
+    nmea_dropped: int = 0
     decisions: int = 0
     bytes: int = 0
     files: int = 0
@@ -285,6 +287,18 @@ class Recorder:
         data = REPORT_STRUCT.pack(int(rep.target_id), int(rep.t_us), rep.x, rep.y, rep.vn, rep.ve, rep.radius,
                                   rep.heading, 0.0, int(rep.nav_status), rep.source.encode()[:8])
         self._entry(self._ts(t_us), self._tunnel(PAYLOAD_REPORT, data))
+
+    def nmea_lines(self, t_us: int, lines, limit: int) -> None:
+        """The NMEA lines of one tick, at most ``limit`` of them: recording is bounded work like the input it
+        records (a flood of lines must not stall the loop through its recorder). The rest are counted
+        (``counts.nmea_dropped``) and a PAYLOAD_NMEA_DROPPED record says how many, so a replay knows the log is
+        incomplete there."""
+        for ln in lines[:limit]:
+            self.nmea(t_us, ln)
+        extra = len(lines) - limit
+        if extra > 0:
+            self.counts.nmea_dropped += extra
+            self._entry(self._ts(t_us), self._tunnel(PAYLOAD_NMEA_DROPPED, str(extra).encode()))
 
     def nmea(self, t_us: int, sentence: str | bytes) -> None:
         """One received NMEA line as TUNNEL chunks."""

@@ -30,6 +30,7 @@ from companion.recording import (
     DECISION_FIELDS,
     PAYLOAD_NMEA,
     PAYLOAD_NMEA_CONT,
+    PAYLOAD_NMEA_DROPPED,
     PAYLOAD_START,
     TARGET_FIELDS,
     decision_values,
@@ -59,6 +60,7 @@ class ReplayResult:
     first_diff: DecisionDiff | None = None
     differing: int = 0
     damage: str | None = None
+    incomplete_ticks: int = 0  # ticks whose NMEA lines the recorder did not all keep (a flood)
     changed: dict[str, Any] = field(default_factory=dict)
     header: dict[str, Any] = field(default_factory=dict)
     method_cfg: Any = None  # the (changed) method configuration replayed
@@ -74,7 +76,8 @@ class ReplayResult:
         fd = None if self.first_diff is None else dataclasses.asdict(self.first_diff)
         return {"ticks": self.ticks, "decisions_recorded": self.decisions_recorded,
                 "decisions_replayed": self.decisions_replayed, "equal": self.equal, "differing": self.differing,
-                "bit_exact": self.bit_exact, "first_diff": fd, "damage": self.damage, "changed": self.changed}
+                "bit_exact": self.bit_exact, "first_diff": fd, "damage": self.damage,
+                "incomplete_ticks": self.incomplete_ticks, "changed": self.changed}
 
 
 def decision_vector(diag, state_code: int) -> np.ndarray:
@@ -247,6 +250,8 @@ def replay(paths: list[str | Path], sets: Iterable[str] = ()) -> ReplayResult:
                         started = True
                     elif msg.payload_type == PAYLOAD_NMEA:
                         nmea_parts.append(tunnel_text(msg))
+                    elif msg.payload_type == PAYLOAD_NMEA_DROPPED:
+                        res.incomplete_ticks += 1  # the recorder dropped lines here: replay cannot be exact
                     elif msg.payload_type == PAYLOAD_NMEA_CONT and nmea_parts:
                         nmea_parts[-1] += tunnel_text(msg)
                     continue

@@ -43,6 +43,9 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     if res.damage:
         print(f"companion replay: log damaged, replayed up to the damage: {res.damage}", file=sys.stderr)
+    if res.incomplete_ticks:
+        print(f"companion replay: the recorder kept only part of the AIS lines in {res.incomplete_ticks} ticks "
+              "(a flood): the replay cannot be exact there", file=sys.stderr)
     what = f" with {', '.join(f'{k}={v}' for k, v in res.changed.items())}" if res.changed else ""
     print(f"replayed {res.ticks} ticks{what}: {res.decisions_replayed} decisions "
           f"({res.decisions_recorded} recorded), {res.equal} equal, {res.differing} differ")

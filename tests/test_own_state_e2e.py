@@ -11,6 +11,7 @@ stopped (SIGSTOP) for 1 s of wall time: the stall shows as missed ticks, not as 
 from __future__ import annotations
 
 import json
+import re
 import signal
 import time
 
@@ -63,7 +64,8 @@ def test_nan_yaw_and_lat_91_are_rejected_counted_and_lead_to_the_failsafe(tmp_pa
         time.sleep(1.0)
         assert daemon.stop() == 0, daemon.text()[-3000:]
         exit_line = next(x for _t, _s, x in daemon.snapshot() if "companion: exit" in x)
-        assert "rejected own_state" in exit_line and "heading_not_finite" in exit_line, exit_line
+        # the exit line's rejections by kind: "rejected <kind> <reason> N, ...; own_state heading_not_finite N"
+        assert re.search(r"rejected .*own_state [^;]*heading_not_finite \d+", exit_line), exit_line
         st = json.loads(stats.read_text())
         own = st["rejected"]["own_state"]
         assert own["heading_not_finite"] >= 1 and own["lat_lon_range"] >= 1, st["rejected"]

@@ -209,3 +209,16 @@ def test_sitl_vehicle_records_what_it_receives_and_sends(tmp_path):
     src = {(m.get_srcSystem(), m.get_type()) for _, m in res.entries}
     assert (1, "HEARTBEAT") in src and (1, "GLOBAL_POSITION_INT") in src  # what it sent
     assert (255, "HEARTBEAT") in src  # what it received
+
+
+def test_nmea_recording_is_bounded_per_tick_and_says_what_it_dropped(tmp_path):
+    rec = Recorder(RecorderConfig(log_dir=tmp_path), {})
+    rec.nmea_lines(1_000, [SENTENCE] * 120, limit=50)  # a flood tick
+    rec.nmea_lines(2_000, [SENTENCE] * 3, limit=50)
+    rec.close()
+    assert rec.counts.nmea == 53 and rec.counts.nmea_dropped == 70
+    from companion.recording import PAYLOAD_NMEA_DROPPED
+
+    entries = read_tlog(rec.path).entries
+    dropped = [tunnel_text(m) for _, m in entries if m.get_type() == "TUNNEL" and m.payload_type == PAYLOAD_NMEA_DROPPED]
+    assert dropped == [b"70"]
