@@ -222,3 +222,24 @@ def test_nmea_recording_is_bounded_per_tick_and_says_what_it_dropped(tmp_path):
     entries = read_tlog(rec.path).entries
     dropped = [tunnel_text(m) for _, m in entries if m.get_type() == "TUNNEL" and m.payload_type == PAYLOAD_NMEA_DROPPED]
     assert dropped == [b"70"]
+
+
+def test_mavexplorers_loader_reads_our_log(tmp_path):
+    """MAVExplorer (a wx GUI, not runnable headless here) loads a file with mavutil.mavlink_connection(...,
+    progress_callback=...), pymavlink's memory-mapped tlog reader: it must see every record we wrote."""
+    rec = Recorder(RecorderConfig(log_dir=tmp_path), {"software": "test"})
+    for k in range(7):
+        rec.received(k * 100_000, _heartbeat())
+        rec.decision(k * 100_000 + 50, _diag(k * 100_000 + 50, n=3), state_code=2)
+        rec.nmea(k * 100_000 + 60, SENTENCE)
+    rec.close()
+    mlog = mavutil.mavlink_connection(str(rec.path), notimestamps=False, zero_time_base=False,
+                                      progress_callback=lambda pct: None)
+    seen: dict[str, int] = {}
+    while (m := mlog.recv_match()) is not None:
+        seen[m.get_type()] = seen.get(m.get_type(), 0) + 1
+    ours: dict[str, int] = {}
+    for _ts, m in read_tlog(rec.path).entries:
+        ours[m.get_type()] = ours.get(m.get_type(), 0) + 1
+    assert seen["HEARTBEAT"] == ours["HEARTBEAT"] == 7 and seen["DEBUG_FLOAT_ARRAY"] == ours["DEBUG_FLOAT_ARRAY"] == 14
+    assert seen["TUNNEL"] > ours["TUNNEL"] == 7  # ours are the NMEA lines; it also sees the header's chunks
