@@ -56,17 +56,20 @@ def _sockets(n: int) -> list[socket.socket]:
     return out
 
 
-def test_flood_from_many_addresses_keeps_the_loop_and_gets_nothing(tmp_path):
+def _flood_run(tmp_path, n_addresses: int):
+    """vehicle + daemon for 14 s of daemon time; with ``n_addresses``, 3 one-byte datagrams from each of that many
+    source ports in ~1.5 s once the daemon is active. (stats, rejected, datagrams sent, datagrams received back,
+    the daemon's process)."""
     port = free_udp_port()
     stats = tmp_path / "stats.json"
     v = vehicle(tmp_path, [port])
     d = daemon(tmp_path, daemon_config(tmp_path, port), "--duration", "14", "--stats", str(stats))
     socks = []
+    sent = got = 0
     try:
         _wait_active(d, v)
-        socks = _sockets(2000)
-        sent = 0
-        for _round in range(3):  # 6,000 one-byte datagrams from 2,000 distinct source ports in ~1.5 s
+        socks = _sockets(n_addresses) if n_addresses else []
+        for _round in range(3 if socks else 0):  # 6,000 one-byte datagrams from 2,000 distinct ports in ~1.5 s
             for s in socks:
                 try:
                     s.sendto(b"\x00", ("127.0.0.1", port))
@@ -75,7 +78,6 @@ def test_flood_from_many_addresses_keeps_the_loop_and_gets_nothing(tmp_path):
                     time.sleep(0.001)
             time.sleep(0.5)
         time.sleep(2.0)  # the daemon keeps sending (setpoints 10 Hz, heartbeat 1 Hz): to whom?
-        got = 0
         for s in socks:
             while True:
                 try:
@@ -89,15 +91,24 @@ def test_flood_from_many_addresses_keeps_the_loop_and_gets_nothing(tmp_path):
             s.close()
         d.stop()
         v.stop()
-    st = json.loads(stats.read_text())
-    rej = rejected_in_all(d)
-    print(f"flood: loop {st['loop_hz']:.1f} Hz over {st['run_s']:.1f} s, overruns {st['overruns']}, max tick "
-          f"{st['max_tick_ms']:.1f} ms; sent {sent}, rejected {rej}; datagrams to the flooders {got}")
+    return json.loads(stats.read_text()), rejected_in_all(d), sent, got, d
+
+
+def test_flood_from_many_addresses_keeps_the_loop_and_gets_nothing(tmp_path):
+    # the same daemon and vehicle without a flood first: a shared 2-core machine can hold the loop below 100 Hz
+    # with no flood at all, so the flooded rate is judged against it (old code: 64 Hz against ~99)
+    (tmp_path / "calm").mkdir()
+    calm = _flood_run(tmp_path / "calm", 0)[0]
+    st, rej, sent, got, d = _flood_run(tmp_path, 2000)
+    print(f"flood: loop {st['loop_hz']:.1f} Hz (without the flood {calm['loop_hz']:.1f} Hz) over {st['run_s']:.1f} s, "
+          f"overruns {st['overruns']}, max tick {st['max_tick_ms']:.1f} ms; sent {sent}, rejected {rej}; "
+          f"datagrams to the flooders {got}")
     assert got == 0, f"the daemon sent {got} datagrams to flooding addresses"
-    # every flooding datagram is accounted for: read and dropped, or dropped by the kernel (buffer full)
-    assert rej.get("mavlink.other_address", 0) >= 1000, rej
+    # every flooding datagram is accounted for: read and dropped by the lock, or dropped by the kernel when the
+    # socket buffer was full (the split depends on scheduling: 956 / 5,046 and 2,134 / 3,867 were seen)
+    assert rej.get("mavlink.other_address", 0) >= 100, rej
     assert rej.get("mavlink.other_address", 0) + rej.get("mavlink.kernel_drop", 0) >= sent, (sent, rej)
-    assert st["loop_hz"] >= 95.0, st
+    assert st["loop_hz"] >= 0.95 * min(calm["loop_hz"], 100.0), (st, calm["loop_hz"])
     assert not _failsafe_lines(d), _failsafe_lines(d)
 
 
