@@ -208,6 +208,20 @@ def velocity_of(sog_mps: float | None, cog_rad: float | None, stationary_mps: fl
 # --------------------------------------------------------------------------- rejection counting
 
 
+class InLocalFrame:
+    """An ``origin`` (lat, lon, h or None) that keeps ``self._frame``, the `LocalFrame` reports are placed in."""
+
+    _frame: LocalFrame | None = None
+
+    @property
+    def origin(self) -> Origin | None:
+        return None if self._frame is None else self._frame.origin
+
+    @origin.setter
+    def origin(self, origin: Origin | None) -> None:
+        self._frame = None if origin is None else LocalFrame(origin)
+
+
 class Counted:
     """Counts rejections by reason in ``stats`` and logs each reason at WARNING at most once per minute (of
     receive time), with how many came since; the others at DEBUG. ``flagged``: reports used with a caveat

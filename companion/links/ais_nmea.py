@@ -38,7 +38,7 @@ from companion.links.ais_common import (
     AISConfig,
     AISDecodeError,
     Counted,
-    LocalFrame,
+    InLocalFrame,
     MmsiRateLimiter,
     Origin,
     StaticData,
@@ -75,7 +75,7 @@ class _Pending:
     t_first_us: int
 
 
-class AISDecoder(Counted):
+class AISDecoder(Counted, InLocalFrame):
     """NMEA 0183 AIVDM/AIVDO lines -> ``TargetReport`` (``source="nmea"``).
 
     ``feed(line, t_rx_us)`` takes one sentence (str or bytes, with or without a tag block) and returns
@@ -110,14 +110,6 @@ class AISDecoder(Counted):
                    max_pending=cfg.max_pending_messages, max_vessels=cfg.max_vessels,
                    stationary_mps=cfg.stationary_sog_kn * KNOT,
                    min_report_interval_us=round(cfg.min_report_interval_s * US))
-
-    @property
-    def origin(self) -> Origin | None:
-        return None if self._frame is None else self._frame.origin
-
-    @origin.setter
-    def origin(self, origin: Origin | None) -> None:
-        self._frame = None if origin is None else LocalFrame(origin)
 
     def static_data(self, mmsi: int) -> StaticData | None:
         return self._static.get(int(mmsi))

@@ -28,6 +28,7 @@ from companion.links.ais_common import (
     AISConfig,
     AISDecodeError,
     Counted,
+    InLocalFrame,
     LocalFrame,
     MmsiRateLimiter,
     Origin,
@@ -175,7 +176,7 @@ class AISVesselDeduper:
         return len(self._last)
 
 
-class AISVesselReceiver(Counted):
+class AISVesselReceiver(Counted, InLocalFrame):
     """MAVLink AIS_VESSEL -> de-duplicated, rate-limited ``TargetReport``s;
     ``handle(msg, t_rx_us) -> TargetReport | None``."""
 
@@ -197,14 +198,6 @@ class AISVesselReceiver(Counted):
                                                           round(cfg.vessel_dedup_horizon_s * US)),
                    stationary_mps=cfg.stationary_sog_kn * KNOT,
                    min_report_interval_us=round(cfg.min_report_interval_s * US))
-
-    @property
-    def origin(self) -> Origin | None:
-        return None if self._frame is None else self._frame.origin
-
-    @origin.setter
-    def origin(self, origin: Origin | None) -> None:
-        self._frame = None if origin is None else LocalFrame(origin)
 
     def handle(self, msg: Any, t_rx_us: int) -> TargetReport | None:
         t_rx_us = int(t_rx_us)
